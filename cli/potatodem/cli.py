@@ -1,0 +1,144 @@
+"""The ``potatodem`` command line: parse options, call the workflows, print. No science."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import click
+
+from potatodem import __version__
+from potatodem.errors import PotatodemError
+from potatodem.presets import PRESETS
+
+DEFAULT_RESULTS = Path("potatodem-results")
+
+
+class Potatodem(click.Group):
+    """Every user-facing error is one line on stderr and exit code 2."""
+
+    def main(self, *args, **kwargs):
+        try:
+            return super().main(*args, standalone_mode=False, **kwargs)
+        except PotatodemError as exc:
+            click.echo(f"potatodem: error: {exc}", err=True)
+            sys.exit(2)
+        except click.exceptions.Abort:
+            click.echo("potatodem: interrupted; finished runs are kept and will be reused",
+                       err=True)
+            sys.exit(130)
+        except click.ClickException as exc:
+            exc.show()
+            sys.exit(exc.exit_code)
+        except click.exceptions.Exit as exc:
+            sys.exit(exc.exit_code)
+
+
+def _stderr(line: str) -> None:
+    click.echo(line, err=True)
+
+
+def _quiet(line: str) -> None:
+    pass
+
+
+def _results_dir(out: Path | None, dataset_name: str) -> Path:
+    return Path(out) if out else DEFAULT_RESULTS / dataset_name
+
+
+def _runs_dir(runs: Path | None) -> Path:
+    if runs:
+        return Path(runs)
+    return Path(os.environ.get("POTATODEM_RUNS", DEFAULT_RESULTS / "runs"))
+
+
+@click.group(cls=Potatodem, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="potatodem")
+def main():
+    """Calibrate DEM (LIGGGHTS) parameters of cut seed potato tubers from lab tests."""
+
+
+@main.command("datasets")
+def datasets_command():
+    """List the bundled datasets."""
+    from potatodem.datasets import bundled_dataset_names, load_dataset
+
+    for name in bundled_dataset_names():
+        ds = load_dataset(name)
+        click.echo(f"{name}\t{ds.get('dataset.cultivar', '')}\t{ds.root}")
+
+
+@main.command("check")
+@click.argument("dataset")
+def check_command(dataset):
+    """Validate DATASET (a bundled name or a directory) and list its recordings."""
+    from potatodem.datasets import load_dataset
+
+    ds = load_dataset(dataset)
+    click.echo(f"dataset {ds.name} at {ds.root}: valid")
+    for test, rec in sorted(ds.recordings.items()):
+        status = ds.get(f"tests.{test}.status", "measured")
+        click.echo(f"  {test:18s} {rec.grain:9s} {len(rec.table):3d} rows  {status}  "
+                   f"{rec.path.name}")
+    if ds.assumptions:
+        click.echo(f"  {len(ds.assumptions)} assumed values (not measured):")
+        for key, why in sorted(ds.assumptions.items()):
+            click.echo(f"    {key}: {why}")
+
+
+@main.group("calibrate")
+def calibrate():
+    """Calibrate contact parameters against a dataset's recordings."""
+
+
+@calibrate.command("restitution")
+@click.option("--pair", type=click.Choice(["tuber-steel"]), default="tuber-steel",
+              show_default=True, help="Contact pair to calibrate (drop test for tuber-steel).")
+@click.option("--dataset", "dataset_name", default="dutch15", show_default=True,
+              help="Bundled dataset name or dataset directory.")
+@click.option("--preset", type=click.Choice(list(PRESETS)), default="quick", show_default=True,
+              help="Fidelity: clump resolution, sweep size, output rate.")
+@click.option("--range", "sweep_range", type=(float, float), default=None,
+              metavar="LOW HIGH", help="Swept restitution range [default: the dataset's, "
+              "the study's 0.684-0.726]; widened automatically if it misses the measurement.")
+@click.option("--points", type=click.IntRange(3, 50), default=None,
+              help="Sweep points [default: from the preset].")
+@click.option("--height", "height_mm", type=click.FloatRange(min=1.0), default=None,
+              help="Calibration release height in mm [default: the dataset's, 350].")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Results folder [default: potatodem-results/<dataset>].")
+@click.option("--runs", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Run store shared by all commands [default: $POTATODEM_RUNS or "
+              "potatodem-results/runs].")
+@click.option("--workers", type=click.IntRange(1, 256), default=None,
+              help="LIGGGHTS processes at a time [default: number of cores].")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
+@click.option("--quiet", is_flag=True, help="No progress lines.")
+def calibrate_restitution(pair, dataset_name, preset, sweep_range, points, height_mm, out, runs,
+                          workers, as_json, quiet):
+    """Calibrate a restitution coefficient: sweep, fit, invert, confirm, validate."""
+    from potatodem.campaign import RunStore, default_workers
+    from potatodem.datasets import load_dataset
+    from potatodem.presets import get_preset
+    from potatodem.workflows.restitution import calibrate_tuber_steel
+
+    dataset = load_dataset(dataset_name)
+    out_dir = _results_dir(out, dataset.name) / f"restitution-{pair}"
+    report = _quiet if quiet else _stderr
+    result = calibrate_tuber_steel(
+        dataset, get_preset(preset), RunStore(_runs_dir(runs)), out_dir,
+        sweep_range=sweep_range, n_points=points, height_mm=height_mm,
+        workers=workers or default_workers(), report=report,
+    )
+    if as_json:
+        click.echo(json.dumps(result, indent=2, sort_keys=True))
+    else:
+        from potatodem.report_text import restitution_summary
+
+        click.echo(restitution_summary(result))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,604 @@
+"""Load and validate a dataset directory: ``dataset.toml`` plus one CSV recording per test.
+
+A dataset directory holds ``dataset.toml`` (material values, geometry, which recordings exist,
+units in the key names) and CSV files under ``recordings/`` (units in the column names). A
+recording comes in one of two grains:
+
+- ``"summary"``: one row per condition with ``<observable>_mean``, ``<observable>_sd`` and ``n``;
+- ``"replicate"``: one row per trial with the bare ``<observable>`` column (no ``_mean`` column).
+
+Every problem found is a :class:`DatasetError` naming the file, the 1-based line in that file
+(comment and header lines counted, so the user can open the file there) and the column or key.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from potatodem import resources
+from potatodem.errors import DatasetError
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+DATASET_FILE = "dataset.toml"
+
+# Used in file names and LIGGGHTS decks, so nothing that a shell or a deck could misread.
+DATASET_NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
+
+# Columns holding text; every other CSV column must be numeric. Names ending in "_id" are text too.
+TEXT_COLUMNS = frozenset(
+    {"mode", "test", "face", "face_down", "subtype", "specimen", "trial_id", "notes"}
+)
+TEXT_COLUMN_SUFFIX = "_id"
+
+# Integer CSV columns and their smallest allowed value.
+INTEGER_COLUMNS = {"n": 1, "count": 0, "tubers": 1, "cut_faces": 1}
+
+SD_SUFFIX = "_sd"
+MEAN_SUFFIX = "_mean"
+
+TEMPLATE_STATUS = "template"
+RECORDING_STATUSES = frozenset({"measured", TEMPLATE_STATUS})
+
+# Unit suffixes of numeric dataset.toml keys; values with these units must be > 0 ...
+POSITIVE_UNIT_SUFFIXES = (
+    "_mm",
+    "_m",
+    "_s",
+    "_mm_s",
+    "_m_s",
+    "_kg",
+    "_kg_s",
+    "_kg_m3",
+    "_pa",
+    "_hz",
+    "_fps",
+    "_v",
+)
+# ... and these have their own closed ranges.
+BOUNDED_UNIT_SUFFIXES = {"_pct": (0.0, 100.0), "_deg": (0.0, 180.0)}
+
+_MISSING = ...
+
+
+def bundled_root() -> Path:
+    """Directory of the bundled datasets: inside the installed package, else the repository's."""
+    return resources.data_dir("calibrations")
+
+
+def bundled_dataset_names() -> list[str]:
+    """Names of the bundled datasets (sub-directories holding a ``dataset.toml``)."""
+    root = bundled_root()
+    if not root.is_dir():
+        return []
+    return sorted(p.name for p in root.iterdir() if (p / DATASET_FILE).is_file())
+
+
+# --------------------------------------------------------------------------- recordings
+
+
+@dataclass(frozen=True, eq=False)
+class Recording:
+    """One test's measured table, as read: units in the column names, empty cells as NaN."""
+
+    test: str
+    path: Path
+    table: pd.DataFrame
+    grain: str  # "replicate" | "summary"
+    notes: list[str]
+
+    def summary(self, conditions: list[str], observables: list[str]) -> pd.DataFrame:
+        """Mean, sample sd (ddof=1) and n of each observable per condition.
+
+        Columns: ``conditions...``, then ``<obs>_mean``, ``<obs>_sd`` for each observable (bare
+        names such as ``"rebound_height_mm"``), then ``n``. Replicate rows are grouped by the
+        condition columns (in order of first appearance); a summary table is returned as it is,
+        restricted to those columns. A single replicate gives sd NaN (unknown).
+        """
+        conditions = list(conditions)
+        observables = list(observables)
+        for column in conditions:
+            self._require_column(column)
+        out_columns = list(conditions)
+        for obs in observables:
+            out_columns += [obs + MEAN_SUFFIX, obs + SD_SUFFIX]
+        out_columns.append("n")
+
+        if self.grain == "summary":
+            for obs in observables:
+                self._require_column(obs + MEAN_SUFFIX)
+                self._require_column(obs + SD_SUFFIX)
+            self._require_column("n")
+            return self.table[out_columns].reset_index(drop=True)
+
+        for obs in observables:
+            self._require_column(obs)
+        if conditions:
+            groups = self.table.groupby(conditions, sort=False, dropna=False)
+            stats = {}
+            for obs in observables:
+                stats[obs + MEAN_SUFFIX] = groups[obs].mean()
+                stats[obs + SD_SUFFIX] = groups[obs].std(ddof=1)
+            stats["n"] = groups.size()
+            result = pd.DataFrame(stats).reset_index()
+        else:
+            row: dict[str, Any] = {}
+            for obs in observables:
+                row[obs + MEAN_SUFFIX] = self.table[obs].mean()
+                row[obs + SD_SUFFIX] = self.table[obs].std(ddof=1)
+            row["n"] = len(self.table)
+            result = pd.DataFrame([row])
+        result["n"] = result["n"].astype("int64")
+        return result[out_columns]
+
+    def _require_column(self, column: str) -> None:
+        if column not in self.table.columns:
+            raise DatasetError(
+                self.path,
+                f"no such column in this {self.grain} recording "
+                f"(has: {', '.join(self.table.columns)})",
+                column=column,
+            )
+
+
+def _is_text_column(name: str) -> bool:
+    return name in TEXT_COLUMNS or name.endswith(TEXT_COLUMN_SUFFIX)
+
+
+_NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
+_NON_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
+
+
+def _parse_number(path: Path, cell: str, line: int, column: str) -> float:
+    if _NUMBER.fullmatch(cell):
+        value = float(cell)
+        if math.isfinite(value):
+            return value
+    if _NON_FINITE.fullmatch(cell) or _NUMBER.fullmatch(cell):
+        raise DatasetError(path, f"value {cell!r} is not a finite number", line, column)
+    raise DatasetError(path, f"value {cell!r} is not a number", line, column)
+
+
+def read_recording(path: Path, test: str, template: bool = False) -> Recording:
+    """Read and validate one CSV recording (see the module docstring for the rules).
+
+    ``template`` allows empty value cells anywhere (a table awaiting measurements); otherwise
+    only ``_sd`` cells may be empty (spread unknown). Empty numeric cells become NaN.
+    """
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise DatasetError(path, f"not UTF-8 text ({exc.reason})") from None
+    except OSError as exc:
+        raise DatasetError(path, f"cannot read: {exc.strerror}") from None
+
+    notes: list[str] = []
+    header: list[str] | None = None
+    header_line = 0
+    rows: list[tuple[int, list[str]]] = []
+    # One physical line at a time, so every row keeps its true line number.
+    for line_number, raw in enumerate(text.splitlines(), start=1):
+        stripped = raw.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            note = stripped.lstrip("#").strip()
+            if note:
+                notes.append(note)
+            continue
+        fields = [cell.strip() for cell in next(csv.reader([raw]))]
+        if header is None:
+            header, header_line = fields, line_number
+        else:
+            rows.append((line_number, fields))
+
+    if header is None:
+        raise DatasetError(path, "no header line (only comments or blank lines)")
+    _check_header(path, header, header_line)
+    if not rows:
+        raise DatasetError(path, "no data rows after the header", header_line)
+
+    columns: dict[str, list[Any]] = {name: [] for name in header}
+    for line_number, fields in rows:
+        if len(fields) < len(header):
+            missing = header[len(fields)]
+            raise DatasetError(
+                path,
+                f"row has {len(fields)} fields but the header has {len(header)}",
+                line_number,
+                missing,
+            )
+        if len(fields) > len(header):
+            raise DatasetError(
+                path,
+                f"row has {len(fields)} fields but the header has {len(header)} "
+                f"(extra after column '{header[-1]}')",
+                line_number,
+            )
+        for name, cell in zip(header, fields, strict=True):
+            columns[name].append(_parse_cell(path, name, cell, line_number, template))
+
+    table = pd.DataFrame(
+        {name: _column_array(name, values) for name, values in columns.items()}, columns=header
+    )
+    has_mean = any(name.endswith(MEAN_SUFFIX) for name in header)
+    return Recording(
+        test=test,
+        path=path,
+        table=table,
+        grain="summary" if has_mean else "replicate",
+        notes=notes,
+    )
+
+
+def _check_header(path: Path, header: list[str], line: int) -> None:
+    seen: set[str] = set()
+    for index, name in enumerate(header, start=1):
+        if not name:
+            raise DatasetError(path, f"header field {index} is empty", line)
+        if name in seen:
+            raise DatasetError(path, "duplicate column name in the header", line, name)
+        seen.add(name)
+    for name in header:
+        if name.endswith(MEAN_SUFFIX):
+            partner = name[: -len(MEAN_SUFFIX)] + SD_SUFFIX
+            if partner not in seen:
+                raise DatasetError(path, f"summary column has no '{partner}' column", line, name)
+        elif name.endswith(SD_SUFFIX):
+            partner = name[: -len(SD_SUFFIX)] + MEAN_SUFFIX
+            if partner not in seen:
+                raise DatasetError(path, f"sd column has no '{partner}' column", line, name)
+    if any(name.endswith(MEAN_SUFFIX) for name in header) and "n" not in seen:
+        raise DatasetError(path, "a summary recording needs an 'n' column (replicates)", line)
+
+
+def _parse_cell(path: Path, name: str, cell: str, line: int, template: bool) -> Any:
+    if _is_text_column(name):
+        return cell
+    if not cell:
+        if name.endswith(SD_SUFFIX) or template:
+            return math.nan
+        raise DatasetError(
+            path,
+            "empty cell; only '_sd' cells may be empty (unknown spread), "
+            'or any value cell in a recording with status = "template"',
+            line,
+            name,
+        )
+    value = _parse_number(path, cell, line, name)
+    if name.endswith(SD_SUFFIX) and value < 0:
+        raise DatasetError(path, f"standard deviation {cell} is negative", line, name)
+    if name in INTEGER_COLUMNS:
+        lowest = INTEGER_COLUMNS[name]
+        if value != int(value):
+            raise DatasetError(path, f"{name} must be a whole number, got {cell}", line, name)
+        if value < lowest:
+            raise DatasetError(path, f"{name} must be >= {lowest}, got {cell}", line, name)
+    return value
+
+
+def _column_array(name: str, values: list[Any]) -> np.ndarray:
+    if _is_text_column(name):
+        return np.array(values, dtype=object)
+    array = np.array(values, dtype=float)
+    if name in INTEGER_COLUMNS and not np.isnan(array).any():
+        return array.astype("int64")
+    return array
+
+
+# --------------------------------------------------------------------------- dataset.toml
+
+_KEY_PART = r'(?:[A-Za-z0-9_-]+|"(?:[^"\\]|\\.)*"|\'[^\']*\')'
+_DOTTED_KEY = rf"{_KEY_PART}(?:\s*\.\s*{_KEY_PART})*"
+_TABLE_LINE = re.compile(rf"\s*\[\[?\s*({_DOTTED_KEY})\s*\]\]?")
+_KEY_LINE = re.compile(rf"\s*({_DOTTED_KEY})\s*=")
+_TOML_POSITION = re.compile(r"\s*\(at line (\d+), column (\d+)\)\s*$")
+
+
+def _split_dotted_key(text: str) -> tuple[str, ...]:
+    parts = re.findall(_KEY_PART, text)
+    return tuple(part[1:-1] if part[:1] in "\"'" else part for part in parts)
+
+
+def _toml_key_lines(text: str) -> dict[tuple[str, ...], int]:
+    """Line number (1-based) of every table header and key in a TOML text, by key path.
+
+    Good enough for error messages: keys inside inline tables map to nothing, and their
+    lookups fall back to the enclosing key.
+    """
+    lines: dict[tuple[str, ...], int] = {}
+    table: tuple[str, ...] = ()
+    in_multiline: str | None = None
+    for number, raw in enumerate(text.splitlines(), start=1):
+        if in_multiline:
+            if raw.count(in_multiline) % 2 == 1:
+                in_multiline = None
+            continue
+        header = _TABLE_LINE.match(raw)
+        if header:
+            table = _split_dotted_key(header.group(1))
+            lines.setdefault(table, number)
+            continue
+        key = _KEY_LINE.match(raw)
+        if not key:
+            continue
+        lines.setdefault(table + _split_dotted_key(key.group(1)), number)
+        rest = raw[key.end() :]
+        for quote in ('"""', "'''"):
+            if rest.count(quote) % 2 == 1:
+                in_multiline = quote
+                break
+    return lines
+
+
+@dataclass(frozen=True, eq=False)
+class Dataset:
+    """A loaded, validated dataset directory."""
+
+    name: str
+    root: Path
+    config: dict
+    recordings: dict[str, Recording]
+    assumptions: dict[str, str]
+    key_lines: dict[tuple[str, ...], int] = field(default_factory=dict, repr=False)
+
+    @property
+    def toml_path(self) -> Path:
+        return self.root / DATASET_FILE
+
+    def get(self, dotted: str, default: Any = _MISSING) -> Any:
+        """The ``dataset.toml`` value at ``dotted`` (e.g. ``"material.potato.density_kg_m3"``).
+
+        Without ``default`` a missing key is a :class:`DatasetError` naming the file and key.
+        """
+        found, value = _lookup(self.config, tuple(dotted.split(".")))
+        if found:
+            return value
+        if default is not _MISSING:
+            return default
+        raise DatasetError(
+            self.toml_path,
+            f"missing required key '{dotted}'",
+            _nearest_line(self.key_lines, tuple(dotted.split("."))),
+        )
+
+    def is_assumed(self, dotted: str) -> bool:
+        """Whether the value at ``dotted`` (or a table holding it) is listed in [assumptions]."""
+        parts = dotted.split(".")
+        return any(".".join(parts[:k]) in self.assumptions for k in range(1, len(parts) + 1))
+
+    def recording(self, test: str) -> Recording:
+        """The recording of ``test`` (a key of ``[tests]``)."""
+        if test not in self.recordings:
+            names = ", ".join(sorted(self.recordings)) or "none"
+            raise DatasetError(
+                self.toml_path,
+                f"dataset '{self.name}' has no recording for test '{test}' (has: {names})",
+                _nearest_line(self.key_lines, ("tests", test)),
+            )
+        return self.recordings[test]
+
+
+def _lookup(config: dict, path: tuple[str, ...]) -> tuple[bool, Any]:
+    node: Any = config
+    for part in path:
+        if not isinstance(node, dict) or part not in node:
+            return False, None
+        node = node[part]
+    return True, node
+
+
+def _nearest_line(key_lines: dict[tuple[str, ...], int], path: tuple[str, ...]) -> int | None:
+    for k in range(len(path), 0, -1):
+        if path[:k] in key_lines:
+            return key_lines[path[:k]]
+    return None
+
+
+def resolve_dataset_path(name_or_path: str | Path) -> Path:
+    """The directory of a dataset given as a directory path or a bundled dataset name."""
+    candidate = Path(name_or_path)
+    if candidate.is_dir() and (candidate / DATASET_FILE).is_file():
+        return candidate
+    text = str(name_or_path)
+    if DATASET_NAME_PATTERN.fullmatch(text) and text in bundled_dataset_names():
+        return bundled_root() / text
+    if candidate.is_dir():
+        return candidate  # loading will say that dataset.toml is missing
+    names = ", ".join(bundled_dataset_names()) or "none found"
+    raise DatasetError(
+        name_or_path,
+        f"no such dataset directory, nor a bundled dataset name (bundled: {names})",
+    )
+
+
+def load_dataset(name_or_path: str | Path) -> Dataset:
+    """Load and validate a dataset given as a directory or bundled name (see
+    :func:`resolve_dataset_path`); any problem is a :class:`DatasetError`."""
+    root = resolve_dataset_path(name_or_path)
+    toml_path = root / DATASET_FILE
+    config, key_lines = _read_toml(toml_path)
+
+    def fail(message: str, path: tuple[str, ...]) -> DatasetError:
+        return DatasetError(toml_path, message, _nearest_line(key_lines, path))
+
+    name = _check_dataset_table(config, fail)
+    for key_path, value in _leaves(config):
+        if key_path[0] != "assumptions":
+            _check_value(key_path, value, config, fail)
+    assumptions = _check_assumptions(config, fail)
+    recordings = _load_recordings(root, config, fail)
+    return Dataset(
+        name=name,
+        root=root,
+        config=config,
+        recordings=recordings,
+        assumptions=assumptions,
+        key_lines=key_lines,
+    )
+
+
+def _read_toml(toml_path: Path) -> tuple[dict, dict[tuple[str, ...], int]]:
+    if not toml_path.is_file():
+        raise DatasetError(toml_path, "not found: a dataset directory needs a dataset.toml")
+    try:
+        text = toml_path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise DatasetError(toml_path, f"not UTF-8 text ({exc.reason})") from None
+    try:
+        config = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        message = str(exc)
+        position = _TOML_POSITION.search(message)
+        if position is None:
+            # "(at end of document)": the last line is where the user must look.
+            last_line = max(len(text.splitlines()), 1)
+            reason = message.replace("(at end of document)", "").strip()
+            raise DatasetError(
+                toml_path, f"TOML syntax error at end of file: {reason}", last_line
+            ) from None
+        reason = message[: position.start()]
+        raise DatasetError(
+            toml_path,
+            f"TOML syntax error at character {position.group(2)}: {reason}",
+            int(position.group(1)),
+        ) from None
+    return config, _toml_key_lines(text)
+
+
+def _check_dataset_table(config: dict, fail) -> str:
+    table = config.get("dataset")
+    if not isinstance(table, dict):
+        raise fail('missing [dataset] table (with at least name = "...")', ("dataset",))
+    if "name" not in table:
+        raise fail("missing required key 'dataset.name'", ("dataset", "name"))
+    name = table["name"]
+    if not isinstance(name, str) or not DATASET_NAME_PATTERN.fullmatch(name):
+        raise fail(
+            f"dataset.name {name!r} must be letters, digits, '_' or '-' only "
+            "(it is used in file names and LIGGGHTS decks)",
+            ("dataset", "name"),
+        )
+    return name
+
+
+def _leaves(node: Any, path: tuple[str, ...] = ()):
+    """(key path, value) of every non-table value; arrays of tables are walked into."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield from _leaves(value, path + (key,))
+    elif isinstance(node, list) and node and all(isinstance(item, dict) for item in node):
+        for item in node:
+            yield from _leaves(item, path)
+    else:
+        yield path, node
+
+
+def _numeric_rule(key: str) -> tuple[str, Any] | None:
+    """(description, predicate) a numeric key's values must satisfy; None for non-numeric keys."""
+    if key.endswith("poisson_ratio"):
+        return "in [0, 0.5)", lambda v: 0.0 <= v < 0.5
+    if "restitution" in key:
+        return "in (0, 1]", lambda v: 0.0 < v <= 1.0
+    if "friction" in key:
+        return ">= 0", lambda v: v >= 0.0
+    for suffix, (low, high) in BOUNDED_UNIT_SUFFIXES.items():
+        if key.endswith(suffix):
+            return f"in [{low:g}, {high:g}]", lambda v, lo=low, hi=high: lo <= v <= hi
+    if key.endswith(POSITIVE_UNIT_SUFFIXES):
+        return "> 0", lambda v: v > 0.0
+    return None
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_value(key_path: tuple[str, ...], value: Any, config: dict, fail) -> None:
+    key = key_path[-1]
+    dotted = ".".join(key_path)
+    rule = _numeric_rule(key)
+    if rule is None:
+        return
+    description, predicate = rule
+    values = value if isinstance(value, list) else [value]
+    if isinstance(value, list) and not value:
+        raise fail(f"{dotted} is an empty list; expected numbers", key_path)
+    for item in values:
+        if not _is_number(item):
+            raise fail(f"{dotted} must be a number (or a list of numbers), got {item!r}", key_path)
+        if not math.isfinite(item):
+            raise fail(f"{dotted} must be a finite number, got {item!r}", key_path)
+        if not predicate(item):
+            raise fail(f"{dotted} must be {description}, got {item!r}", key_path)
+    if "_range" in key:
+        if len(values) != 2 or values[0] > values[1]:
+            raise fail(f"{dotted} must be [low, high] with low <= high, got {value!r}", key_path)
+        # A value beside its range (density_kg_m3 beside density_range_kg_m3) must lie in it.
+        sibling = key.replace("_range", "", 1)
+        found, centre = _lookup(config, key_path[:-1] + (sibling,))
+        if found and _is_number(centre) and not values[0] <= centre <= values[1]:
+            raise fail(
+                f"{'.'.join(key_path[:-1] + (sibling,))} = {centre!r} lies outside "
+                f"{dotted} = {value!r}",
+                key_path[:-1] + (sibling,),
+            )
+
+
+def _check_assumptions(config: dict, fail) -> dict[str, str]:
+    table = config.get("assumptions", {})
+    if not isinstance(table, dict):
+        raise fail('[assumptions] must be a table of "dotted.key" = "reason"', ("assumptions",))
+    for dotted, reason in table.items():
+        where = ("assumptions", dotted)
+        if not isinstance(reason, str) or not reason.strip():
+            raise fail(f"assumption '{dotted}' needs a reason string", where)
+        found, _ = _lookup(config, tuple(dotted.split(".")))
+        if not found or dotted.split(".")[0] == "assumptions":
+            raise fail(f"assumption '{dotted}' points at no value in dataset.toml", where)
+    return dict(table)
+
+
+def _load_recordings(root: Path, config: dict, fail) -> dict[str, Recording]:
+    tests = config.get("tests", {})
+    if not isinstance(tests, dict):
+        raise fail("[tests] must be a table of [tests.<name>] tables", ("tests",))
+    specimens = config.get("specimens", {})
+    recordings: dict[str, Recording] = {}
+    for test, table in tests.items():
+        where = ("tests", test)
+        if not isinstance(table, dict):
+            raise fail(f"tests.{test} must be a table", where)
+        status = table.get("status", "measured")
+        if status not in RECORDING_STATUSES:
+            raise fail(
+                f"tests.{test}.status must be one of {sorted(RECORDING_STATUSES)}, got {status!r}",
+                where + ("status",),
+            )
+        specimen = table.get("specimen")
+        if specimen is not None and (not isinstance(specimens, dict) or specimen not in specimens):
+            raise fail(f"tests.{test}.specimen {specimen!r} has no [specimens.*] table", where)
+        if "recording" not in table:
+            continue
+        relative = table["recording"]
+        where = where + ("recording",)
+        if not isinstance(relative, str) or not relative:
+            raise fail(f"tests.{test}.recording must be a relative file path", where)
+        path = root / relative
+        if Path(relative).is_absolute() or not path.resolve().is_relative_to(root.resolve()):
+            raise fail(f"tests.{test}.recording {relative!r} must lie inside the dataset", where)
+        if not path.is_file():
+            raise fail(f"tests.{test}.recording file not found: {path}", where)
+        recordings[test] = read_recording(path, test, template=status == TEMPLATE_STATUS)
+    return recordings

@@ -1,0 +1,284 @@
+"""The LIGGGHTS driver: render a deck, run the binary, parse what it wrote.
+
+Nothing else in potatodem touches a LIGGGHTS file format or starts the binary.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import re
+import shutil
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import jinja2
+import jinja2.meta
+import numpy as np
+import pandas as pd
+
+from potatodem.errors import DeckValueError, EngineError
+from potatodem.resources import templates_dir
+
+LIGGGHTS = os.environ.get("POTATODEM_LIGGGHTS", "liggghts")
+INSTALL_HINT = (
+    "LIGGGHTS is not installed or not on PATH: install it with "
+    "'sudo apt-get install liggghts' (or 'make setup'), or set POTATODEM_LIGGGHTS"
+)
+# Warnings LIGGGHTS prints on every multisphere run and that say nothing about this run.
+HARMLESS_WARNINGS = (
+    "Energy calculated for multisphere particles is currently not correct",
+    "Using 'neigh_modify every 1 delay 0 check yes' setting during minimization",
+)
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+\-]*(/[A-Za-z0-9_][A-Za-z0-9_.+\-]*)*$")
+
+
+# --------------------------------------------------------------------------- render
+def deck_value(value) -> str:
+    """Format one value for a deck; anything that could carry a command is refused.
+
+    Numbers must be finite; strings must be safe names or relative paths (letters,
+    digits, ``_ . + -`` and ``/`` between segments): no whitespace, newline, ``$``,
+    ``#``, ``&``, quote or ``..``, so no dataset text can add a LIGGGHTS command.
+    Lists render as space-separated values.
+    """
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        if not math.isfinite(value):
+            raise DeckValueError(f"refusing to write a non-finite number ({value}) into a deck")
+        return repr(float(value))
+    if isinstance(value, str):
+        if not _SAFE_NAME.match(value):
+            raise DeckValueError(
+                f"refusing to write {value!r} into a deck: only letters, digits, '_.+-' "
+                "and relative paths are allowed"
+            )
+        return value
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return " ".join(deck_value(v) for v in value)
+    raise DeckValueError(f"refusing to write a {type(value).__name__} into a deck")
+
+
+@functools.lru_cache(maxsize=4)
+def _environment(search_path: str) -> jinja2.Environment:
+    return jinja2.Environment(
+        loader=jinja2.FileSystemLoader(search_path),
+        undefined=jinja2.StrictUndefined,
+        finalize=deck_value,
+        autoescape=False,
+        keep_trailing_newline=True,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+
+
+def render(template: str, context: dict, search_path: Path | None = None) -> str:
+    """Render ``template`` (a name under ``templates/``) with ``context``.
+
+    An undefined variable is an error, and every substituted value passes ``deck_value``.
+    """
+    env = _environment(str(search_path or templates_dir()))
+    try:
+        return env.get_template(template).render(**context)
+    except jinja2.UndefinedError as exc:
+        raise DeckValueError(f"deck template {template}: {exc.message}") from None
+    except jinja2.TemplateNotFound as exc:
+        raise EngineError(f"deck template {exc.name} not found in {env.loader.searchpath}") from None
+
+
+def template_source(template: str, search_path: Path | None = None) -> str:
+    """Text of a template and every partial it includes (for hashing a run)."""
+    env = _environment(str(search_path or templates_dir()))
+    seen: dict[str, str] = {}
+
+    def visit(name: str) -> None:
+        if name in seen:
+            return
+        source, _, _ = env.loader.get_source(env, name)
+        seen[name] = source
+        for ref in jinja2.meta.find_referenced_templates(env.parse(source)):
+            if ref:
+                visit(ref)
+
+    visit(template)
+    return "\n".join(f"== {k}\n{v}" for k, v in sorted(seen.items()))
+
+
+# --------------------------------------------------------------------------- run
+@dataclass
+class EngineRun:
+    run_dir: Path
+    returncode: int
+    wall_time_s: float
+    loop_time_s: float
+    warnings: list[str] = field(default_factory=list)
+    log_text: str = ""
+
+
+def executable() -> str:
+    path = shutil.which(LIGGGHTS)
+    if path is None:
+        raise EngineError(INSTALL_HINT)
+    return path
+
+
+@functools.lru_cache(maxsize=1)
+def version() -> str:
+    """LIGGGHTS's own version line, e.g. ``LIGGGHTS-PUBLIC 3.8.0``."""
+    out = subprocess.run(
+        [executable(), "-h"], capture_output=True, text=True, stdin=subprocess.DEVNULL, timeout=30
+    ).stdout
+    match = re.search(r"Version ([^,\)]+)", out)
+    return match.group(1).strip() if match else out.splitlines()[0] if out else "unknown"
+
+
+def run(
+    deck_text: str,
+    run_dir: Path,
+    inputs: dict[str, str] | None = None,
+    timeout_s: float = 3600.0,
+    stop_marker: str | None = None,
+) -> EngineRun:
+    """Write ``deck_text`` and ``inputs`` into ``run_dir`` and run LIGGGHTS there.
+
+    Output is line-buffered (``stdbuf -oL``) so LIGGGHTS's ``ERROR`` line survives an MPI
+    abort; the log is kept as ``log.liggghts`` and the screen as ``screen.txt``.
+    ``stop_marker``: a line the deck prints before a deliberate ``quit`` (which exits
+    with status 1); with it in the log the run counts as a success.
+    """
+    binary = executable()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    for name, text in (inputs or {}).items():
+        (run_dir / name).write_text(text)
+    (run_dir / "in.deck").write_text(deck_text)
+    command = [binary, "-in", "in.deck", "-log", "log.liggghts", "-echo", "log"]
+    stdbuf = shutil.which("stdbuf")
+    if stdbuf:
+        command = [stdbuf, "-oL", *command]
+    start = time.perf_counter()
+    with open(run_dir / "screen.txt", "w") as screen:
+        proc = subprocess.Popen(
+            command, cwd=run_dir, stdout=screen, stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL, start_new_session=True,
+        )
+        try:
+            returncode = proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            raise EngineError(
+                f"LIGGGHTS did not finish within {timeout_s:g} s (run directory {run_dir})"
+            ) from None
+        except BaseException:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            raise
+    wall = time.perf_counter() - start
+    log_path = run_dir / "log.liggghts"
+    log_text = log_path.read_text(errors="replace") if log_path.exists() else ""
+    screen_text = (run_dir / "screen.txt").read_text(errors="replace")
+    errors = [ln.strip() for ln in (screen_text + "\n" + log_text).splitlines()
+              if ln.lstrip().startswith("ERROR")]
+    stopped = stop_marker is not None and stop_marker in log_text
+    if errors or (returncode != 0 and not stopped):
+        reason = errors[0] if errors else f"exit status {returncode}, no ERROR line"
+        raise EngineError(f"LIGGGHTS failed: {reason} (run directory {run_dir})")
+    return EngineRun(
+        run_dir=run_dir,
+        returncode=returncode,
+        wall_time_s=wall,
+        loop_time_s=loop_time(log_text),
+        warnings=important_warnings(log_text),
+        log_text=log_text,
+    )
+
+
+def loop_time(log_text: str) -> float:
+    """Sum of LIGGGHTS's ``Loop time of X`` over every ``run`` in the log, seconds."""
+    return sum(float(m) for m in re.findall(r"Loop time of ([0-9.eE+-]+)", log_text))
+
+
+def important_warnings(log_text: str) -> list[str]:
+    """Distinct WARNING lines worth showing (lost atoms, time step, mesh), in order."""
+    found: list[str] = []
+    for line in log_text.splitlines():
+        line = line.strip()
+        if line.startswith("WARNING") and not any(h in line for h in HARMLESS_WARNINGS):
+            if line not in found:
+                found.append(line)
+    return found
+
+
+# --------------------------------------------------------------------------- parse
+def parse_dump_custom(path: Path) -> pd.DataFrame:
+    """All frames of a ``dump custom`` file as one table with a ``step`` column."""
+    frames = []
+    lines = Path(path).read_text().splitlines()
+    i = 0
+    while i < len(lines):
+        if lines[i].startswith("ITEM: TIMESTEP"):
+            step = int(lines[i + 1])
+            n = int(lines[i + 3])
+            header = lines[i + 8]
+            if not header.startswith("ITEM: ATOMS"):
+                raise EngineError(f"{path}: unexpected dump layout near line {i + 9}")
+            columns = header.split()[2:]
+            rows = [ln.split() for ln in lines[i + 9 : i + 9 + n]]
+            frame = pd.DataFrame(rows, columns=columns).apply(pd.to_numeric)
+            frame.insert(0, "step", step)
+            frames.append(frame)
+            i += 9 + n
+        else:
+            i += 1
+    if not frames:
+        return pd.DataFrame()
+    return pd.concat(frames, ignore_index=True)
+
+
+def parse_dump_local(path: Path) -> pd.DataFrame:
+    """All frames of a ``dump local`` file (``ITEM: ENTRIES ...``) with a ``step`` column."""
+    frames = []
+    lines = Path(path).read_text().splitlines()
+    i = 0
+    while i < len(lines):
+        if lines[i].startswith("ITEM: TIMESTEP"):
+            step = int(lines[i + 1])
+            n = int(lines[i + 3])
+            j = i + 4
+            while not lines[j].startswith("ITEM: ENTRIES"):
+                j += 1
+            columns = lines[j].split()[2:]
+            rows = [ln.split() for ln in lines[j + 1 : j + 1 + n]]
+            frame = pd.DataFrame(rows, columns=columns).apply(pd.to_numeric)
+            frame.insert(0, "step", step)
+            frames.append(frame)
+            i = j + 1 + n
+        else:
+            i += 1
+    if not frames:
+        return pd.DataFrame()
+    return pd.concat(frames, ignore_index=True)
+
+
+def parse_print(path: Path) -> pd.DataFrame:
+    """A ``fix print`` file whose first (``title``) line names the columns."""
+    with open(path) as fh:
+        title = fh.readline().lstrip("#").split()
+    table = pd.read_csv(path, sep=r"\s+", comment="#", header=None, names=title, skiprows=1)
+    return table.apply(pd.to_numeric)
+
+
+def parse_ave_time(path: Path) -> pd.DataFrame:
+    """A scalar/vector ``fix ave/time`` file: the second comment line names the columns."""
+    with open(path) as fh:
+        comments = [fh.readline() for _ in range(2)]
+    names = comments[1].lstrip("#").split()
+    table = pd.read_csv(path, sep=r"\s+", comment="#", header=None, names=names)
+    return table.apply(pd.to_numeric)

@@ -1,0 +1,1 @@
+"""One module per virtual test: parameters → deck → run → observables."""

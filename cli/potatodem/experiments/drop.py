@@ -1,0 +1,156 @@
+"""The drop test: a tuber clump released skin down onto a steel plate.
+
+Heights use one datum for simulation and measurement: the gap between the tuber's
+lowest point and the plate. The release height is that gap at release; the rebound
+height is its maximum between the first impact and the next.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from potatodem import engine, geometry
+from potatodem.campaign import RunSpec
+from potatodem.errors import EngineError
+from potatodem.materials import ATOM_TYPES, MaterialCard, check_range
+from potatodem.presets import Preset
+from potatodem.shapes import Clump
+
+GRAVITY_M_S2 = 9.81
+PLATE_SIZE_M = 0.4
+RELEASE_TOLERANCE_M = 0.0005  # slack of the insertion slab around the bounding sphere
+EXTRACTOR = "drop/1"
+SEEDS = {"seed_template": 15485863, "seed_distribution": 15485867, "seed_insert": 32452843}
+
+
+@dataclass(frozen=True)
+class DropGeometry:
+    """Where the clump's centre of mass sits relative to its lowest point, and its reach."""
+
+    com_above_lowest_m: float
+    bounding_radius_m: float
+
+    @classmethod
+    def of(cls, clump: Clump, density_kg_m3: float) -> DropGeometry:
+        com = clump.mass_properties(density_kg_m3)["clump"]["com_m"]
+        lowest = float((clump.centres_m[:, 2] - clump.radii_m).min())
+        reach = np.linalg.norm(clump.centres_m - com, axis=1) + clump.radii_m
+        return cls(com_above_lowest_m=float(com[2] - lowest), bounding_radius_m=float(reach.max()))
+
+
+def drop_spec(
+    card: MaterialCard,
+    clump: Clump,
+    release_height_m: float,
+    preset: Preset,
+    label: str,
+    geometry_: DropGeometry | None = None,
+) -> RunSpec:
+    """The run that drops ``clump`` from ``release_height_m`` (gap under its lowest point)."""
+    release_height_m = check_range("release height (m)", release_height_m, 0.0, 5.0,
+                                   open_low=True)
+    shape = geometry_ or DropGeometry.of(clump, card.density_kg_m3)
+    dt = card.time_step(clump.min_radius_m, preset.time_step_fraction)
+    fall_s = math.sqrt(2.0 * release_height_m / GRAVITY_M_S2)
+    # fall, rise to at most the release height (e <= 1), and a margin to see the apex
+    n_steps = int(math.ceil((2.0 * fall_s + 0.05) / dt))
+    print_every = max(1, int(round(preset.output_interval_s / dt)))
+    com_z = release_height_m + shape.com_above_lowest_m
+    half = shape.bounding_radius_m + RELEASE_TOLERANCE_M
+    reach = PLATE_SIZE_M / 4.0
+    top = com_z + 2.0 * shape.bounding_radius_m + 0.05
+    context = {
+        "box": [-PLATE_SIZE_M / 2 - 0.05, PLATE_SIZE_M / 2 + 0.05,
+                -PLATE_SIZE_M / 2 - 0.05, PLATE_SIZE_M / 2 + 0.05, -0.02, top],
+        "n_types": len(ATOM_TYPES),
+        "neighbor_skin_m": 0.003,
+        **card.deck_context(),
+        "time_step_s": dt,
+        "thermo_every": max(1, n_steps // 10),
+        "plate_mesh": "plate.stl",
+        "clump_file": "clump.txt",
+        "n_spheres": clump.n_spheres,
+        "density_kg_m3": card.density_kg_m3,
+        "mc_tries": preset.template_mc_tries,
+        "release_region": [-reach, reach, -reach, reach, com_z - half, com_z + half],
+        "release_tolerance_mm": RELEASE_TOLERANCE_M * 1000,
+        "print_every": print_every,
+        "n_steps": n_steps,
+        **SEEDS,
+    }
+    deck = engine.render("drop.in.j2", context)
+    return RunSpec(
+        label=label,
+        deck=deck,
+        extract=extract,
+        extractor=EXTRACTOR,
+        inputs={
+            "plate.stl": geometry.stl_text(geometry.plate(PLATE_SIZE_M, PLATE_SIZE_M)),
+            "clump.txt": "\n".join(clump.to_template_lines()) + "\n",
+        },
+        parameters={
+            "release_height_m": release_height_m,
+            "restitution_potato_steel": card.pair("restitution", "potato", "steel"),
+            "friction_potato_steel": card.pair("friction", "potato", "steel"),
+            "rolling_friction_potato_steel": card.pair("rolling_friction", "potato", "steel"),
+            "time_step_s": dt,
+            "n_spheres": clump.n_spheres,
+            "preset": preset.name,
+        },
+    )
+
+
+def extract(run_dir: Path) -> dict:
+    """Release gap, first-bounce rebound and the speeds around the first impact."""
+    track = engine.parse_print(Path(run_dir) / "track.txt")
+    return first_bounce(track["t_s"].to_numpy(), track["gap_m"].to_numpy(),
+                        track["vz_m_s"].to_numpy(), track["spin_rad_s"].to_numpy())
+
+
+def first_bounce(t, gap, vz, spin) -> dict:
+    """Observables of the first bounce from a sampled track of the lowest point.
+
+    Contact is a negative gap (the Hertz overlap). Raises when the track does not
+    contain an impact followed by a complete rise (apex strictly inside the record).
+    """
+    touching = np.flatnonzero(gap <= 0.0)
+    if len(touching) == 0:
+        raise EngineError("the clump never reached the plate: simulated time too short")
+    hit = touching[0]
+    airborne = np.flatnonzero((gap > 0.0) & (np.arange(len(gap)) > hit))
+    if len(airborne) == 0:
+        raise EngineError("the clump never left the plate after the first impact")
+    leave = airborne[0]
+    later = np.flatnonzero((gap <= 0.0) & (np.arange(len(gap)) > leave))
+    end = later[0] if len(later) else len(gap)
+    apex = leave + int(np.argmax(gap[leave:end]))
+    if apex >= end - 1 and not len(later):
+        raise EngineError("the rebound apex lies at the end of the record: simulate longer")
+    release_gap = float(gap[0])
+    rebound = float(gap[apex])
+    return {
+        "release_gap_mm": release_gap * 1000,
+        "rebound_height_mm": rebound * 1000,
+        "impact_time_s": float(t[hit]),
+        "apex_time_s": float(t[apex]),
+        "impact_speed_m_s": float(-vz[hit - 1]) if hit > 0 else float("nan"),
+        "rebound_speed_m_s": float(vz[leave]),
+        "spin_after_impact_rad_s": float(spin[leave]),
+        "apparent_restitution": math.sqrt(max(rebound, 0.0) / release_gap),
+        "n_samples": int(len(t)),
+    }
+
+
+def rebound_at_nominal(observables: dict, release_height_m: float) -> float:
+    """Rebound (mm) scaled to the nominal release height.
+
+    The insertion slab places the clump within +-0.5 mm of the nominal height; the
+    rebound is scaled by nominal/actual release gap (exact for a speed-independent
+    restitution, and the correction is below 0.2 %).
+    """
+    return observables["rebound_height_mm"] * (release_height_m * 1000
+                                               / observables["release_gap_mm"])

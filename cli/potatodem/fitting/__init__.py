@@ -1,0 +1,1 @@
+"""Regressions, inversions and (later) designs of experiments."""

@@ -1,0 +1,42 @@
+"""Fidelity presets: every resolution, sample count and simulated time comes from here.
+
+``smoke`` runs in seconds (CI), ``quick`` in minutes for the whole chain on two cores
+(the demo), ``paper`` at the study's scale. Nothing else in the code picks these numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from potatodem.errors import PotatodemError
+
+
+@dataclass(frozen=True)
+class Preset:
+    name: str
+    clump_spheres: int  # spheres per multisphere clump
+    clump_grid_points: int  # candidate grid along the clump's long axis
+    template_mc_tries: int  # LIGGGHTS Monte Carlo tries for a template's mass properties
+    sweep_points: int  # points of a one-parameter sweep
+    time_step_fraction: float  # of the Rayleigh time step
+    output_interval_s: float  # sampling of body trajectories
+
+
+PRESETS = {
+    "smoke": Preset("smoke", 10, 16, 100_000, 3, 0.20, 0.002),
+    "quick": Preset("quick", 26, 24, 300_000, 5, 0.20, 0.001),
+    "paper": Preset("paper", 50, 32, 1_000_000, 7, 0.20, 0.0005),
+}
+
+# The study runs every test at 20 % of the Rayleigh step; above 30 % Hertz contacts of
+# the smallest spheres are under-resolved and the tool refuses to run.
+MAX_TIME_STEP_FRACTION = 0.30
+
+
+def get_preset(name: str) -> Preset:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise PotatodemError(
+            f"unknown fidelity preset '{name}' (choose from {', '.join(PRESETS)})"
+        ) from None

@@ -1,0 +1,144 @@
+"""Fill a cut-tuber solid with overlapping spheres (a multisphere clump).
+
+The filling is a greedy set cover: candidate centres on a grid inside the solid each get
+the largest radius that keeps the sphere inside (its clearance to skin and cut faces);
+at each step the candidate that covers most of the still-uncovered interior sample is
+taken. Spheres never poke out of the solid, so the clump is slightly smaller than the
+tuber; the volume and inertia errors are reported, not hidden.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.spatial import cKDTree
+
+from potatodem.shapes.solid import CutSolid
+
+SKIN = "skin"
+CUT_FACE = "cut"
+
+
+@dataclass(frozen=True)
+class Clump:
+    """Spheres of a clump in the solid's frame (metres).
+
+    ``faces[i]`` is ``"cut"`` when sphere ``i`` touches a cut plane (it forms a cut face)
+    and ``"skin"`` otherwise.
+    """
+
+    centres_m: np.ndarray
+    radii_m: np.ndarray
+    faces: tuple[str, ...]
+    solid: CutSolid
+
+    @property
+    def n_spheres(self) -> int:
+        return len(self.radii_m)
+
+    @property
+    def min_radius_m(self) -> float:
+        return float(self.radii_m.min())
+
+    def union_contains(self, points: np.ndarray) -> np.ndarray:
+        d2 = ((points[:, None, :] - self.centres_m[None, :, :]) ** 2).sum(axis=2)
+        return (d2 <= self.radii_m[None, :] ** 2).any(axis=1)
+
+    def mass_properties(self, density_kg_m3: float, n: int = 200_000, seed: int = 3) -> dict:
+        """Volume, centre of mass and inertia tensor of the sphere union and of the solid.
+
+        Monte Carlo over the solid's ellipsoid box; returns both so that the clump's
+        volume and inertia errors can be stated.
+        """
+        a = np.asarray(self.solid.semi_axes_m)
+        lo = np.minimum(-a, (self.centres_m - self.radii_m[:, None]).min(axis=0))
+        hi = np.maximum(a, (self.centres_m + self.radii_m[:, None]).max(axis=0))
+        rng = np.random.default_rng(seed)
+        pts = rng.uniform(lo, hi, size=(n, 3))
+        box = float(np.prod(hi - lo))
+        out = {}
+        for name, mask in (("clump", self.union_contains(pts)), ("solid", self.solid.contains(pts))):
+            inside = pts[mask]
+            volume = box * mask.mean()
+            com = inside.mean(axis=0)
+            r = inside - com
+            mass = density_kg_m3 * volume
+            inertia = mass * (np.eye(3) * (r**2).sum(axis=1).mean() - (r.T @ r) / len(r))
+            out[name] = {"volume_m3": volume, "com_m": com, "inertia_kg_m2": inertia, "mass_kg": mass}
+        return out
+
+    def lowest_point_m(self, direction: np.ndarray = np.array([0.0, 0.0, -1.0])) -> float:
+        """Extent of the clump along ``direction`` (metres), measured from the frame origin."""
+        return float((self.centres_m @ direction + self.radii_m).max())
+
+    def to_template_lines(self, flesh_type: int | None = None) -> list[str]:
+        """Lines of a LIGGGHTS multisphere template file (``x y z r`` in metres).
+
+        With ``flesh_type`` a fifth column carries the atom type of cut-face spheres
+        (skin spheres get type 1); LIGGGHTS 3.8.0 reads but does not apply it.
+        """
+        lines = []
+        for c, r, face in zip(self.centres_m, self.radii_m, self.faces):
+            row = f"{c[0]:.9e} {c[1]:.9e} {c[2]:.9e} {r:.9e}"
+            if flesh_type is not None:
+                row += f" {flesh_type if face == CUT_FACE else 1}"
+            lines.append(row)
+        return lines
+
+
+def fill_with_spheres(
+    solid: CutSolid,
+    n_spheres: int,
+    min_radius_fraction: float = 0.35,
+    grid_points: int = 24,
+    n_samples: int = 12_000,
+    seed: int = 0,
+) -> Clump:
+    """Cover ``solid`` with ``n_spheres`` overlapping spheres.
+
+    ``min_radius_fraction`` bounds the smallest sphere relative to the largest inscribed
+    sphere: small spheres sharpen edges but shorten the Rayleigh time step.
+    ``grid_points`` is the candidate grid resolution along the longest axis.
+    """
+    if n_spheres < 1:
+        raise ValueError("a clump needs at least one sphere")
+    lo, hi = solid.bounding_box(seed=seed)
+    spacing = float((hi - lo).max()) / grid_points
+    axes = [np.arange(lo[k] + spacing / 2, hi[k], spacing) for k in range(3)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    grid = grid[solid.contains(grid)]
+    tree = solid.skin_tree()
+    radii = solid.clearance_m(grid, tree)
+    r_max = float(radii.max())
+    keep = radii >= min_radius_fraction * r_max
+    grid, radii = grid[keep], radii[keep]
+
+    samples = solid.sample_interior(n_samples, seed=seed + 1)
+    sample_tree = cKDTree(samples)
+    rows, cols = [], []
+    for i, (c, r) in enumerate(zip(grid, radii)):
+        hit = sample_tree.query_ball_point(c, r)
+        rows.extend([i] * len(hit))
+        cols.extend(hit)
+    cover = sparse.csr_matrix(
+        (np.ones(len(rows), dtype=np.float32), (rows, cols)), shape=(len(grid), len(samples))
+    )
+    uncovered = np.ones(len(samples), dtype=np.float32)
+    chosen: list[int] = []
+    for _ in range(n_spheres):
+        gain = cover @ uncovered
+        gain[chosen] = -1
+        best = int(np.argmax(gain))
+        if gain[best] <= 0:
+            break
+        chosen.append(best)
+        uncovered[cover[best].indices] = 0.0
+
+    centres, sphere_radii = grid[chosen], radii[chosen]
+    # A sphere forms a cut face when it touches a cut plane (within a fraction of the
+    # candidate spacing, the resolution of the placement).
+    touches_cut = solid.cut_face_distance_m(centres) - sphere_radii <= 0.5 * spacing
+    faces = tuple(CUT_FACE if t else SKIN for t in touches_cut)
+    return Clump(centres_m=centres, radii_m=sphere_radii, faces=faces, solid=solid)

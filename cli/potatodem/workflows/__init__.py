@@ -1,0 +1,1 @@
+"""Calibration workflows: each chains runs, fits and checks into one result."""
