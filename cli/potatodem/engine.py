@@ -24,7 +24,6 @@ import pandas as pd
 from potatodem.errors import DeckValueError, EngineError
 from potatodem.resources import templates_dir
 
-LIGGGHTS = os.environ.get("POTATODEM_LIGGGHTS", "liggghts")
 INSTALL_HINT = (
     "LIGGGHTS is not installed or not on PATH: install it with "
     "'sudo apt-get install liggghts' (or 'make setup'), or set POTATODEM_LIGGGHTS"
@@ -123,7 +122,7 @@ class EngineRun:
 
 
 def executable() -> str:
-    path = shutil.which(LIGGGHTS)
+    path = shutil.which(os.environ.get("POTATODEM_LIGGGHTS", "liggghts"))
     if path is None:
         raise EngineError(INSTALL_HINT)
     return path

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 from potatodem.errors import PotatodemError
-from potatodem.presets import MAX_TIME_STEP_FRACTION
+from potatodem.presets import MAX_TIME_STEP_FRACTION, MIN_STEPS_PER_CONTACT
 
 ATOM_TYPES = ("potato", "steel")
 PAIR_PROPERTIES = ("restitution", "friction", "rolling_friction")
@@ -38,6 +38,13 @@ def rayleigh_time_step(
         * math.sqrt(density_kg_m3 / shear_modulus_pa)
         / (0.1631 * poisson_ratio + 0.8766)
     )
+
+
+def hertz_contact_time(
+    radius_m: float, mass_kg: float, effective_modulus_pa: float, impact_speed_m_s: float
+) -> float:
+    """Duration of an elastic Hertz impact, t = 2.87 (m*^2 / (R* E*^2 v))^(1/5), seconds."""
+    return 2.87 * (mass_kg**2 / (radius_m * effective_modulus_pa**2 * impact_speed_m_s)) ** 0.2
 
 
 def check_range(name: str, value: float, low: float, high: float, *, open_low=False) -> float:
@@ -96,16 +103,45 @@ class MaterialCard:
             **{prop: self.matrix(prop) for prop in PAIR_PROPERTIES},
         }
 
-    def time_step(self, min_radius_m: float, fraction: float) -> float:
-        """Time step as ``fraction`` of the Rayleigh step of the smallest potato sphere."""
+    def time_step(
+        self,
+        min_radius_m: float,
+        fraction: float,
+        impact_speed_m_s: float | None = None,
+        steps_per_contact: int = MIN_STEPS_PER_CONTACT,
+    ) -> float:
+        """Time step: ``fraction`` of the Rayleigh step of the smallest potato sphere, and
+        short enough to resolve the fastest impact in ``steps_per_contact`` steps.
+
+        A fast impact of a soft tuber lasts only a few Rayleigh steps (a 28 mm sphere at
+        2.6 m/s: 2.2 ms, eight steps at 20 % of Rayleigh, and its rebound comes out 5 %
+        low), so when ``impact_speed_m_s`` is given the Hertz contact time of the smallest
+        sphere on steel and on another tuber also bounds the step.
+        """
         check_range("time-step fraction of Rayleigh", fraction, 0.0, 1.0, open_low=True)
         if fraction > MAX_TIME_STEP_FRACTION:
             raise PotatodemError(
                 f"time step of {fraction:.0%} of the Rayleigh step is above the "
                 f"{MAX_TIME_STEP_FRACTION:.0%} limit: Hertz contacts would be under-resolved"
             )
-        return fraction * rayleigh_time_step(
+        step = fraction * rayleigh_time_step(
             min_radius_m, self.density_kg_m3, self.shear_modulus_pa, self.poisson_ratio["potato"]
+        )
+        if impact_speed_m_s:
+            step = min(step, self.contact_time(min_radius_m, impact_speed_m_s)
+                       / steps_per_contact)
+        return step
+
+    def contact_time(self, radius_m: float, impact_speed_m_s: float) -> float:
+        """Shortest Hertz impact of a potato sphere of ``radius_m``: on steel or on potato."""
+        mass = self.density_kg_m3 * 4.0 / 3.0 * math.pi * radius_m**3
+        nu_p, nu_s = self.poisson_ratio["potato"], self.poisson_ratio["steel"]
+        e_p, e_s = self.youngs_modulus_pa["potato"], self.youngs_modulus_pa["steel"]
+        on_steel = 1.0 / ((1 - nu_p**2) / e_p + (1 - nu_s**2) / e_s)
+        on_potato = 1.0 / (2 * (1 - nu_p**2) / e_p)
+        return min(
+            hertz_contact_time(radius_m, mass, on_steel, impact_speed_m_s),
+            hertz_contact_time(radius_m / 2, mass / 2, on_potato, impact_speed_m_s),
         )
 
 

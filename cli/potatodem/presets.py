@@ -31,6 +31,9 @@ PRESETS = {
 # The study runs every test at 20 % of the Rayleigh step; above 30 % Hertz contacts of
 # the smallest spheres are under-resolved and the tool refuses to run.
 MAX_TIME_STEP_FRACTION = 0.30
+# A Hertz impact resolved in fewer steps loses (or gains) energy to the integrator: a
+# sphere with e = 0.7 rebounds 5 % low at 8 steps per contact, within 0.3 % at 30.
+MIN_STEPS_PER_CONTACT = 40
 
 
 def get_preset(name: str) -> Preset:

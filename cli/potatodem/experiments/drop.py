@@ -54,8 +54,9 @@ def drop_spec(
     release_height_m = check_range("release height (m)", release_height_m, 0.0, 5.0,
                                    open_low=True)
     shape = geometry_ or DropGeometry.of(clump, card.density_kg_m3)
-    dt = card.time_step(clump.min_radius_m, preset.time_step_fraction)
     fall_s = math.sqrt(2.0 * release_height_m / GRAVITY_M_S2)
+    dt = card.time_step(clump.min_radius_m, preset.time_step_fraction,
+                        impact_speed_m_s=GRAVITY_M_S2 * fall_s)
     # fall, rise to at most the release height (e <= 1), and a margin to see the apex
     n_steps = int(math.ceil((2.0 * fall_s + 0.05) / dt))
     print_every = max(1, int(round(preset.output_interval_s / dt)))
@@ -74,6 +75,8 @@ def drop_spec(
         "plate_mesh": "plate.stl",
         "clump_file": "clump.txt",
         "n_spheres": clump.n_spheres,
+        "single_sphere": clump.n_spheres == 1,
+        "sphere_radius_m": float(clump.radii_m[0]),
         "density_kg_m3": card.density_kg_m3,
         "mc_tries": preset.template_mc_tries,
         "release_region": [-reach, reach, -reach, reach, com_z - half, com_z + half],
@@ -83,15 +86,15 @@ def drop_spec(
         **SEEDS,
     }
     deck = engine.render("drop.in.j2", context)
+    inputs = {"plate.stl": geometry.stl_text(geometry.plate(PLATE_SIZE_M, PLATE_SIZE_M))}
+    if clump.n_spheres > 1:
+        inputs["clump.txt"] = "\n".join(clump.to_template_lines()) + "\n"
     return RunSpec(
         label=label,
         deck=deck,
         extract=extract,
         extractor=EXTRACTOR,
-        inputs={
-            "plate.stl": geometry.stl_text(geometry.plate(PLATE_SIZE_M, PLATE_SIZE_M)),
-            "clump.txt": "\n".join(clump.to_template_lines()) + "\n",
-        },
+        inputs=inputs,
         parameters={
             "release_height_m": release_height_m,
             "restitution_potato_steel": card.pair("restitution", "potato", "steel"),
