@@ -1,4 +1,56 @@
+"""Shared test setup: fixture paths, the study's material card, skipping without LIGGGHTS."""
+
+from __future__ import annotations
+
+import os
+import shutil
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
+import pytest
+from potatodem.materials import MaterialCard
+
+TESTS_DIR = Path(__file__).resolve().parent
+# test modules share small builders through tests/helpers.py
+if str(TESTS_DIR) not in sys.path:
+    sys.path.insert(0, str(TESTS_DIR))
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests marked ``liggghts`` are skipped (not failed) where the binary is missing."""
+    if shutil.which(os.environ.get("POTATODEM_LIGGGHTS", "liggghts")):
+        return
+    skip = pytest.mark.skip(reason="LIGGGHTS is not installed (apt-get install liggghts)")
+    for item in items:
+        if "liggghts" in item.keywords:
+            item.add_marker(skip)
+
+
+@pytest.fixture
+def liggghts_fixtures() -> Path:
+    """Files LIGGGHTS 3.8.0 wrote for ``tests/fixtures/liggghts/in.fixtures``."""
+    return TESTS_DIR / "fixtures" / "liggghts"
+
+
+def pairs(potato_potato: float, potato_steel: float, steel_steel: float) -> dict:
+    return {("potato", "potato"): potato_potato, ("potato", "steel"): potato_steel,
+            ("steel", "steel"): steel_steel}
+
+
+@pytest.fixture
+def card() -> MaterialCard:
+    """The Dutch No. 15 card by hand: G = 1.34 MPa, nu = 0.35, rho = 1200 kg/m3, EDEM contacts.
+
+    Steel-steel values differ from potato-steel so that a mixed-up matrix shows.
+    """
+    return MaterialCard(
+        density_kg_m3=1200.0,
+        shear_modulus_pa=1.34e6,
+        poisson_ratio={"potato": 0.35, "steel": 0.30},
+        youngs_modulus_pa={"potato": 3.618e6, "steel": 2.0e11},
+        pairs={
+            "restitution": pairs(0.79, 0.707, 0.5),
+            "friction": pairs(0.453, 0.445, 0.3),
+            "rolling_friction": pairs(0.024, 0.269, 0.01),
+        },
+    )

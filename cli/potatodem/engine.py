@@ -12,6 +12,7 @@ import re
 import shutil
 import signal
 import subprocess
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -162,23 +163,32 @@ def run(
     if stdbuf:
         command = [stdbuf, "-oL", *command]
     start = time.perf_counter()
+    timed_out = threading.Event()
+
+    def kill_on_timeout(proc: subprocess.Popen) -> None:
+        timed_out.set()
+        os.killpg(proc.pid, signal.SIGKILL)
+
     with open(run_dir / "screen.txt", "w") as screen:
         proc = subprocess.Popen(
             command, cwd=run_dir, stdout=screen, stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL, start_new_session=True,
         )
+        # a blocking wait (Popen.wait with a timeout polls and adds up to 50 ms per run)
+        timer = threading.Timer(timeout_s, kill_on_timeout, args=(proc,))
+        timer.start()
         try:
-            returncode = proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-            raise EngineError(
-                f"LIGGGHTS did not finish within {timeout_s:g} s (run directory {run_dir})"
-            ) from None
+            returncode = proc.wait()
         except BaseException:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
             raise
+        finally:
+            timer.cancel()
+    if timed_out.is_set():
+        raise EngineError(
+            f"LIGGGHTS did not finish within {timeout_s:g} s (run directory {run_dir})"
+        )
     wall = time.perf_counter() - start
     log_path = run_dir / "log.liggghts"
     log_text = log_path.read_text(errors="replace") if log_path.exists() else ""

@@ -13,15 +13,17 @@ from pathlib import Path
 
 import numpy as np
 
-from potatodem import engine, geometry
+from potatodem import engine
 from potatodem.campaign import RunSpec
 from potatodem.errors import EngineError
 from potatodem.materials import ATOM_TYPES, MaterialCard, check_range
 from potatodem.presets import Preset
+from potatodem.resources import meshes_dir
 from potatodem.shapes import Clump
 
 GRAVITY_M_S2 = 9.81
 PLATE_SIZE_M = 0.4
+PLATE_MESH = "plate_400mm.stl"  # geometry.plate(PLATE_SIZE_M, PLATE_SIZE_M), shipped
 RELEASE_TOLERANCE_M = 0.0005  # slack of the insertion slab around the bounding sphere
 EXTRACTOR = "drop/1"
 SEEDS = {"seed_template": 15485863, "seed_distribution": 15485867, "seed_insert": 32452843}
@@ -35,8 +37,10 @@ class DropGeometry:
     bounding_radius_m: float
 
     @classmethod
-    def of(cls, clump: Clump, density_kg_m3: float) -> DropGeometry:
-        com = clump.mass_properties(density_kg_m3)["clump"]["com_m"]
+    def of(cls, clump: Clump, density_kg_m3: float, com_m=None) -> DropGeometry:
+        """From the clump; ``com_m`` saves the Monte Carlo when it is already known."""
+        com = com_m if com_m is not None else clump.mass_properties(density_kg_m3)["clump"][
+            "com_m"]
         lowest = float((clump.centres_m[:, 2] - clump.radii_m).min())
         reach = np.linalg.norm(clump.centres_m - com, axis=1) + clump.radii_m
         return cls(com_above_lowest_m=float(com[2] - lowest), bounding_radius_m=float(reach.max()))
@@ -86,7 +90,7 @@ def drop_spec(
         **SEEDS,
     }
     deck = engine.render("drop.in.j2", context)
-    inputs = {"plate.stl": geometry.stl_text(geometry.plate(PLATE_SIZE_M, PLATE_SIZE_M))}
+    inputs = {"plate.stl": (meshes_dir() / PLATE_MESH).read_text()}
     if clump.n_spheres > 1:
         inputs["clump.txt"] = "\n".join(clump.to_template_lines()) + "\n"
     return RunSpec(

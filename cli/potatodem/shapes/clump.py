@@ -43,8 +43,11 @@ class Clump:
         return float(self.radii_m.min())
 
     def union_contains(self, points: np.ndarray) -> np.ndarray:
-        d2 = ((points[:, None, :] - self.centres_m[None, :, :]) ** 2).sum(axis=2)
-        return (d2 <= self.radii_m[None, :] ** 2).any(axis=1)
+        """Boolean mask of the points (N x 3) inside at least one sphere."""
+        inside = np.zeros(len(points), dtype=bool)
+        for centre, radius in zip(self.centres_m, self.radii_m):
+            inside |= ((points - centre) ** 2).sum(axis=1) <= radius**2
+        return inside
 
     def mass_properties(self, density_kg_m3: float, n: int = 200_000, seed: int = 3) -> dict:
         """Volume, centre of mass and inertia tensor of the sphere union and of the solid.

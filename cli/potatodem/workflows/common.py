@@ -48,6 +48,7 @@ def clump_for_specimen(dataset, specimen: str, preset: Preset) -> tuple[Clump, d
         "volume_error": union["volume_m3"] / solid["volume_m3"] - 1.0,
         "mass_clump_g": union["mass_kg"] * 1000,
         "inertia_error_principal_diag": inertia_error.tolist(),
+        "com_clump_frame_mm": (union["com_m"] * 1000).tolist(),
     }
     return clump, info
 

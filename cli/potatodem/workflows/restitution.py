@@ -46,10 +46,10 @@ class DropCampaign:
     """Drop runs at one release height for the given restitutions, through the run store."""
 
     def __init__(self, store: RunStore, card, clump, preset: Preset, workers: int,
-                 report: Callable[[str], None]):
+                 report: Callable[[str], None], com_m=None):
         self.store, self.card, self.clump, self.preset = store, card, clump, preset
         self.workers, self.report = workers, report
-        self.shape = drop.DropGeometry.of(clump, card.density_kg_m3)
+        self.shape = drop.DropGeometry.of(clump, card.density_kg_m3, com_m)
         self.outcomes = []
 
     def run(self, restitutions, release_height_m: float) -> list[SweepPoint]:
@@ -126,6 +126,7 @@ def calibrate_tuber_steel(
 ) -> dict:
     """Calibrate the tuber–steel restitution; write result, include file and plot."""
     started = time.perf_counter()
+    engine.executable()  # fail before any work when LIGGGHTS is missing
     card = card_from_dataset(dataset)
     # the study switches friction off for the drop test
     friction = float(dataset.get("tests.drop.friction", 0.0))
@@ -155,7 +156,8 @@ def calibrate_tuber_steel(
 
     specimen = dataset.get("tests.drop.specimen")
     clump, clump_info = clump_for_specimen(dataset, specimen, preset)
-    campaign = DropCampaign(store, card, clump, preset, workers, report)
+    campaign = DropCampaign(store, card, clump, preset, workers, report,
+                            com_m=np.array(clump_info["com_clump_frame_mm"]) / 1000)
     height_m = height_mm / 1000.0
     notes: list[str] = []
 
@@ -224,7 +226,9 @@ def calibrate_tuber_steel(
     validation = [r for r in rows if not math.isclose(r["release_height_mm"], height_mm)]
 
     outcomes = campaign.outcomes
-    unique = {o.run_dir.name: o for o in outcomes}
+    unique = {}
+    for o in outcomes:  # the first use of a run says whether this invocation ran it
+        unique.setdefault(o.run_dir.name, o)
     loop_s = sum(o.result["engine"]["loop_time_s"] for o in unique.values())
     engine_wall_s = sum(o.result["engine"]["wall_time_s"] for o in unique.values()
                         if not o.reused)

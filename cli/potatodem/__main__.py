@@ -1,0 +1,3 @@
+from potatodem.cli import main
+
+main()
