@@ -40,15 +40,21 @@ def main() -> None:
     process = result["engine"]["process_wall_time_s"]
     loop = result["engine"]["loop_time_s"]
     tool = wall - process
-    print(f"preset {preset.name}: {runs} LIGGGHTS runs, calibrated e = "
-          f"{result['calibrated']['value']:.4f}")
+    print(
+        f"preset {preset.name}: {runs} LIGGGHTS runs, calibrated e = "
+        f"{result['calibrated']['value']:.4f}"
+    )
     print(f"  wall time of the calibration        {wall:8.2f} s")
     print(f"  sum of LIGGGHTS process wall times  {process:8.2f} s")
     print(f"  sum of LIGGGHTS loop times          {loop:8.2f} s")
-    print(f"  LIGGGHTS start-up (process - loop)  {process - loop:8.2f} s "
-          f"({(process - loop) / runs:.2f} s per run)")
-    print(f"  tool's own time (wall - process)    {tool:8.2f} s = {100 * tool / process:.1f} % "
-          f"of LIGGGHTS process time, {100 * tool / loop:.1f} % of loop time")
+    print(
+        f"  LIGGGHTS start-up (process - loop)  {process - loop:8.2f} s "
+        f"({(process - loop) / runs:.2f} s per run)"
+    )
+    print(
+        f"  tool's own time (wall - process)    {tool:8.2f} s = {100 * tool / process:.1f} % "
+        f"of LIGGGHTS process time, {100 * tool / loop:.1f} % of loop time"
+    )
     print(f"  overhead against loop time          {100 * (wall - loop) / loop:8.1f} %")
     print(f"  rerun with every run reused         {reused_wall:8.2f} s")
 

@@ -1,4 +1,4 @@
-"""Shared test setup: fixture paths, the study's material card, skipping without LIGGGHTS."""
+"""Shared test setup: fixture paths, the study's material card, LIGGGHTS tests."""
 
 from __future__ import annotations
 
@@ -17,10 +17,14 @@ if str(TESTS_DIR) not in sys.path:
 
 
 def pytest_collection_modifyitems(config, items):
-    """Tests marked ``liggghts`` are skipped (not failed) where the binary is missing."""
+    """Tests marked ``liggghts`` fail loudly where the binary is missing: a smoke test that
+    silently skipped would let a broken install pass. Set POTATODEM_SKIP_LIGGGHTS=1 to run
+    only the pure-Python tests on a machine without LIGGGHTS."""
+    if os.environ.get("POTATODEM_SKIP_LIGGGHTS") != "1":
+        return
     if shutil.which(os.environ.get("POTATODEM_LIGGGHTS", "liggghts")):
         return
-    skip = pytest.mark.skip(reason="LIGGGHTS is not installed (apt-get install liggghts)")
+    skip = pytest.mark.skip(reason="POTATODEM_SKIP_LIGGGHTS=1 and LIGGGHTS is not installed")
     for item in items:
         if "liggghts" in item.keywords:
             item.add_marker(skip)
@@ -33,8 +37,11 @@ def liggghts_fixtures() -> Path:
 
 
 def pairs(potato_potato: float, potato_steel: float, steel_steel: float) -> dict:
-    return {("potato", "potato"): potato_potato, ("potato", "steel"): potato_steel,
-            ("steel", "steel"): steel_steel}
+    return {
+        ("potato", "potato"): potato_potato,
+        ("potato", "steel"): potato_steel,
+        ("steel", "steel"): steel_steel,
+    }
 
 
 @pytest.fixture

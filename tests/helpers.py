@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-
 from potatodem.materials import MaterialCard, youngs_modulus_from_shear
 from potatodem.shapes import Clump, CutSolid
 
@@ -12,8 +11,11 @@ def study_card(restitution: float = 0.707, friction: float = 0.0) -> MaterialCar
     """The study's potato (G 1.34 MPa, nu 0.35, 1200 kg/m3) on steel, one pair value each."""
     pairs = {
         prop: {("potato", "potato"): value, ("potato", "steel"): value, ("steel", "steel"): value}
-        for prop, value in (("restitution", restitution), ("friction", friction),
-                            ("rolling_friction", friction))
+        for prop, value in (
+            ("restitution", restitution),
+            ("friction", friction),
+            ("rolling_friction", friction),
+        )
     }
     return MaterialCard(
         density_kg_m3=1200.0,

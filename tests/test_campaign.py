@@ -47,8 +47,12 @@ class ReadValue:
 
 
 def spec_for(value: float = 2, extract=None, label: str | None = None, **changes) -> RunSpec:
-    fields = dict(label=label or f"a={value}", deck=DECK.format(value=value),
-                  extract=extract or ReadValue(), extractor="value/1")
+    fields = dict(
+        label=label or f"a={value}",
+        deck=DECK.format(value=value),
+        extract=extract or ReadValue(),
+        extractor="value/1",
+    )
     fields.update(changes)
     return RunSpec(**fields)
 
@@ -80,8 +84,7 @@ def test_the_key_of_a_run_is_stable(pinned_version):
         {"inputs": {**PLATE, "clump.txt": "0 0 0 0.008\n"}},
         {"extractor": "value/2"},
     ],
-    ids=["comment", "value", "no-input", "input-text", "input-name", "extra-input",
-         "extractor"],
+    ids=["comment", "value", "no-input", "input-text", "input-name", "extra-input", "extractor"],
 )
 def test_the_key_changes_with_the_deck_its_inputs_or_the_extractor(pinned_version, changes):
     base = spec_for(2, inputs=PLATE)
@@ -108,10 +111,21 @@ def test_label_parameters_and_timeout_do_not_change_the_run(pinned_version):
 
 def test_write_json_atomic_stores_numpy_values_and_leaves_no_temporary_file(tmp_path):
     path = tmp_path / "deep" / RESULT
-    write_json_atomic(path, {"rebound_mm": np.float64(174.3), "com_m": np.array([0.0, 0.0, -0.01]),
-                             "run_dir": tmp_path, "n": np.int64(26)})
-    assert json.loads(path.read_text()) == {"rebound_mm": 174.3, "com_m": [0.0, 0.0, -0.01],
-                                            "run_dir": str(tmp_path), "n": 26}
+    write_json_atomic(
+        path,
+        {
+            "rebound_mm": np.float64(174.3),
+            "com_m": np.array([0.0, 0.0, -0.01]),
+            "run_dir": tmp_path,
+            "n": np.int64(26),
+        },
+    )
+    assert json.loads(path.read_text()) == {
+        "rebound_mm": 174.3,
+        "com_m": [0.0, 0.0, -0.01],
+        "run_dir": str(tmp_path),
+        "n": 26,
+    }
     assert [p.name for p in path.parent.iterdir()] == [RESULT]
 
 
@@ -127,8 +141,7 @@ def test_a_failed_write_keeps_the_old_result_and_leaves_no_temporary_file(tmp_pa
 # --------------------------------------------------------------------------- the store, no binary
 
 
-def test_a_finished_run_is_reused_without_starting_liggghts(tmp_path, pinned_version,
-                                                            monkeypatch):
+def test_a_finished_run_is_reused_without_starting_liggghts(tmp_path, pinned_version, monkeypatch):
     def no_liggghts(*args, **kwargs):
         raise AssertionError("LIGGGHTS started for a finished run")
 
@@ -143,8 +156,9 @@ def test_a_finished_run_is_reused_without_starting_liggghts(tmp_path, pinned_ver
     assert extract.calls == []
 
 
-def test_outputs_that_cannot_be_read_are_an_engine_error_and_no_result(tmp_path, pinned_version,
-                                                                       monkeypatch):
+def test_outputs_that_cannot_be_read_are_an_engine_error_and_no_result(
+    tmp_path, pinned_version, monkeypatch
+):
     def ran(deck, run_dir, inputs, timeout_s, stop_marker):
         run_dir.mkdir(parents=True)
         return engine.EngineRun(run_dir, 0, 0.1, 0.05)
@@ -226,9 +240,10 @@ def test_two_workers_return_outcomes_in_the_order_of_the_specs(tmp_path):
     assert [o.spec.label for o in outcomes] == ["a=3", "a=1", "a=2"]
     assert [o.result["observables"]["a"] for o in outcomes] == [3.0, 1.0, 2.0]
     assert not any(o.reused for o in outcomes)
-    assert sorted(lines) == sorted(f"  a={v}: ran in "
-                                   f"{o.result['engine']['wall_time_s']:.1f} s ({o.run_dir.name})"
-                                   for v, o in zip((3, 1, 2), outcomes))
+    assert sorted(lines) == sorted(
+        f"  a={v}: ran in {o.result['engine']['wall_time_s']:.1f} s ({o.run_dir.name})"
+        for v, o in zip((3, 1, 2), outcomes, strict=True)
+    )
     again = execute(RunStore(tmp_path), specs, workers=2)
     assert all(o.reused for o in again) and len(extract.calls) == 3
 

@@ -12,7 +12,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from potatodem.datasets import bundled_root
 
 BUNDLED = bundled_root() / "dutch15"
@@ -20,8 +19,12 @@ BUNDLED = bundled_root() / "dutch15"
 
 def potatodem(*args, env=None, cwd=None, timeout=300):
     return subprocess.run(
-        [sys.executable, "-m", "potatodem", *args], capture_output=True, text=True,
-        env={**os.environ, **(env or {})}, cwd=cwd, timeout=timeout,
+        [sys.executable, "-m", "potatodem", *args],
+        capture_output=True,
+        text=True,
+        env={**os.environ, **(env or {})},
+        cwd=cwd,
+        timeout=timeout,
     )
 
 
@@ -66,10 +69,21 @@ def test_a_dataset_name_carrying_a_shell_command_never_reaches_liggghts(tmp_path
     data = copy_dataset(tmp_path)
     victim = tmp_path / "pwned"
     toml = data / "dataset.toml"
-    toml.write_text(toml.read_text().replace(
-        'name = "dutch15"', f'name = "dutch15\\nshell touch {victim}"'))
-    proc = potatodem("calibrate", "restitution", "--dataset", str(data), "--preset", "smoke",
-                     "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "out"))
+    toml.write_text(
+        toml.read_text().replace('name = "dutch15"', f'name = "dutch15\\nshell touch {victim}"')
+    )
+    proc = potatodem(
+        "calibrate",
+        "restitution",
+        "--dataset",
+        str(data),
+        "--preset",
+        "smoke",
+        "--runs",
+        str(tmp_path / "runs"),
+        "--out",
+        str(tmp_path / "out"),
+    )
     assert_one_line_error(proc, "name")
     assert not victim.exists()
 
@@ -78,24 +92,46 @@ def test_a_specimen_name_carrying_a_shell_command_is_refused(tmp_path):
     data = copy_dataset(tmp_path)
     victim = tmp_path / "pwned2"
     toml = data / "dataset.toml"
-    toml.write_text(toml.read_text().replace(
-        'specimen = "single_cut_normal"', f'specimen = "single_cut_normal\\nshell touch {victim}"'))
-    proc = potatodem("calibrate", "restitution", "--dataset", str(data), "--preset", "smoke",
-                     "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "out"))
+    toml.write_text(
+        toml.read_text().replace(
+            'specimen = "single_cut_normal"',
+            f'specimen = "single_cut_normal\\nshell touch {victim}"',
+        )
+    )
+    proc = potatodem(
+        "calibrate",
+        "restitution",
+        "--dataset",
+        str(data),
+        "--preset",
+        "smoke",
+        "--runs",
+        str(tmp_path / "runs"),
+        "--out",
+        str(tmp_path / "out"),
+    )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert not victim.exists()
 
 
 def test_a_missing_liggghts_binary_says_how_to_install_it(tmp_path):
-    proc = potatodem("calibrate", "restitution", "--preset", "smoke", "--runs",
-                     str(tmp_path / "runs"), "--out", str(tmp_path / "out"),
-                     env={"POTATODEM_LIGGGHTS": "liggghts-not-installed"})
+    proc = potatodem(
+        "calibrate",
+        "restitution",
+        "--preset",
+        "smoke",
+        "--runs",
+        str(tmp_path / "runs"),
+        "--out",
+        str(tmp_path / "out"),
+        env={"POTATODEM_LIGGGHTS": "liggghts-not-installed"},
+    )
     assert_one_line_error(proc, "apt-get install liggghts")
 
 
 def test_a_time_step_above_30_percent_of_rayleigh_is_refused():
-    from potatodem.errors import PotatodemError
     from helpers import study_card
+    from potatodem.errors import PotatodemError
 
     with pytest.raises(PotatodemError, match="30%"):
         study_card().time_step(0.005, 0.35)
@@ -103,8 +139,18 @@ def test_a_time_step_above_30_percent_of_rayleigh_is_refused():
 
 @pytest.mark.liggghts
 def test_smoke_calibration_end_to_end_then_everything_is_reused(tmp_path):
-    args = ("calibrate", "restitution", "--preset", "smoke", "--json", "--quiet",
-            "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "out"))
+    args = (
+        "calibrate",
+        "restitution",
+        "--preset",
+        "smoke",
+        "--json",
+        "--quiet",
+        "--runs",
+        str(tmp_path / "runs"),
+        "--out",
+        str(tmp_path / "out"),
+    )
     first = potatodem(*args)
     assert first.returncode == 0, first.stderr
     result = json.loads(first.stdout)
@@ -131,11 +177,26 @@ def test_smoke_calibration_end_to_end_then_everything_is_reused(tmp_path):
 @pytest.mark.liggghts
 def test_a_campaign_killed_midway_redoes_only_unfinished_runs(tmp_path):
     runs = tmp_path / "runs"
-    args = ["calibrate", "restitution", "--preset", "smoke", "--json", "--quiet",
-            "--workers", "1", "--runs", str(runs), "--out", str(tmp_path / "out")]
-    proc = subprocess.Popen([sys.executable, "-m", "potatodem", *args],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+    args = [
+        "calibrate",
+        "restitution",
+        "--preset",
+        "smoke",
+        "--json",
+        "--quiet",
+        "--workers",
+        "1",
+        "--runs",
+        str(runs),
+        "--out",
+        str(tmp_path / "out"),
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "potatodem", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     deadline = time.time() + 120
     while len(list(runs.glob("*/result.json"))) < 3 and time.time() < deadline:
         time.sleep(0.05)
@@ -148,6 +209,7 @@ def test_a_campaign_killed_midway_redoes_only_unfinished_runs(tmp_path):
     assert resumed.returncode == 0, resumed.stderr
     result = json.loads(resumed.stdout)
     assert result["runs"]["reused"] >= len(finished)
-    fresh = potatodem(*args[:-4], "--runs", str(tmp_path / "runs2"), "--out",
-                      str(tmp_path / "out2"))
+    fresh = potatodem(
+        *args[:-4], "--runs", str(tmp_path / "runs2"), "--out", str(tmp_path / "out2")
+    )
     assert json.loads(fresh.stdout)["calibrated"]["value"] == result["calibrated"]["value"]

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from potatodem.datasets import (
-    BUNDLED_DATASETS_DIR,
     bundled_root,
     load_dataset,
     read_recording,
@@ -50,7 +49,6 @@ def replace_in(path: Path, old: str, new: str) -> None:
 
 
 def test_bundled_datasets_are_found_beside_the_package():
-    assert BUNDLED_DATASETS_DIR == bundled_root()
     assert (bundled_root() / "dutch15" / "dataset.toml").is_file()
     assert resolve_dataset_path("dutch15") == bundled_root() / "dutch15"
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import pytest
 from helpers import one_sphere, study_card
-
 from potatodem.campaign import RunStore
 from potatodem.experiments import drop
 from potatodem.presets import get_preset
@@ -14,23 +13,28 @@ pytestmark = pytest.mark.liggghts
 
 
 def test_frictionless_sphere_with_e_07_rebounds_to_e_squared_of_350_mm(tmp_path):
-    spec = drop.drop_spec(study_card(restitution=0.7), one_sphere(0.014), 0.35,
-                          get_preset("quick"), label="sphere")
+    spec = drop.drop_spec(
+        study_card(restitution=0.7), one_sphere(0.014), 0.35, get_preset("quick"), label="sphere"
+    )
     out = RunStore(tmp_path).run(spec).result["observables"]
     rebound = drop.rebound_at_nominal(out, 0.35)
     assert rebound == pytest.approx(0.7**2 * 350.0, rel=0.01)
-    assert out["release_gap_mm"] == pytest.approx(350.0, abs=2.0)
+    assert out["release_gap_mm"] == pytest.approx(350.0, abs=0.3)
     assert out["impact_speed_m_s"] == pytest.approx((2 * 9.81 * 0.35) ** 0.5, rel=0.01)
 
 
 def test_a_clump_rebounds_lower_than_a_sphere_with_the_same_pair_coefficient(tmp_path):
     preset = get_preset("smoke")
-    clump = fill_with_spheres(single_cut_normal(0.05, 0.04, 0.028), preset.clump_spheres,
-                              grid_points=preset.clump_grid_points)
+    clump = fill_with_spheres(
+        single_cut_normal(0.05, 0.04, 0.028),
+        preset.clump_spheres,
+        grid_points=preset.clump_grid_points,
+    )
     store = RunStore(tmp_path)
     clump_out = store.run(drop.drop_spec(study_card(0.707), clump, 0.35, preset, "clump"))
-    sphere_out = store.run(drop.drop_spec(study_card(0.707), one_sphere(0.014), 0.35, preset,
-                                          "sphere"))
+    sphere_out = store.run(
+        drop.drop_spec(study_card(0.707), one_sphere(0.014), 0.35, preset, "sphere")
+    )
     clump_rebound = drop.rebound_at_nominal(clump_out.result["observables"], 0.35)
     sphere_rebound = drop.rebound_at_nominal(sphere_out.result["observables"], 0.35)
     assert sphere_rebound == pytest.approx(0.707**2 * 350.0, rel=0.01)
@@ -39,13 +43,19 @@ def test_a_clump_rebounds_lower_than_a_sphere_with_the_same_pair_coefficient(tmp
 
 def test_rebound_rises_with_the_pair_restitution(tmp_path):
     preset = get_preset("smoke")
-    clump = fill_with_spheres(single_cut_normal(0.05, 0.04, 0.028), preset.clump_spheres,
-                              grid_points=preset.clump_grid_points)
+    clump = fill_with_spheres(
+        single_cut_normal(0.05, 0.04, 0.028),
+        preset.clump_spheres,
+        grid_points=preset.clump_grid_points,
+    )
     store = RunStore(tmp_path)
     rebounds = [
         drop.rebound_at_nominal(
-            store.run(drop.drop_spec(study_card(e), clump, 0.35, preset, f"e{e}"))
-            .result["observables"], 0.35)
+            store.run(drop.drop_spec(study_card(e), clump, 0.35, preset, f"e{e}")).result[
+                "observables"
+            ],
+            0.35,
+        )
         for e in (0.7, 0.8, 0.9)
     ]
     assert rebounds[0] < rebounds[1] < rebounds[2]

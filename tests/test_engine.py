@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from potatodem import engine, shapes
-from potatodem.errors import DeckValueError, EngineError
+from potatodem.errors import DeckValueError, EngineError, PotatodemError
 from potatodem.experiments import drop
 from potatodem.materials import rayleigh_time_step
 from potatodem.presets import get_preset
@@ -51,8 +51,9 @@ def test_a_boolean_is_yes_or_no_never_one_or_zero():
     assert engine.deck_value([True, 1]) == "yes 1"
 
 
-@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, np.float64("nan"),
-                                   [0.5, math.nan]])
+@pytest.mark.parametrize(
+    "value", [math.nan, math.inf, -math.inf, np.float64("nan"), [0.5, math.nan]]
+)
 def test_a_non_finite_number_is_refused(value):
     with pytest.raises(DeckValueError, match="non-finite"):
         engine.deck_value(value)
@@ -82,8 +83,6 @@ def test_a_string_that_could_carry_a_command_is_refused(value):
         engine.deck_value(value)
 
 
-@pytest.mark.xfail(strict=True, reason="engine._SAFE_NAME uses '$', which matches before a "
-                   "trailing newline: deck_value('dutch15\\n') passes (use fullmatch)")
 def test_a_name_ending_in_a_newline_is_refused():
     with pytest.raises(DeckValueError):
         engine.deck_value("dutch15\n")
@@ -107,37 +106,44 @@ def small_templates(tmp_path):
         '{% include "partials/step.j2" %}\n'
     )
     (tmp_path / "main.j2").write_text(
-        "units si\n{% include \"partials/mesh.j2\" %}\nrun {{ n_steps }}\n"
+        'units si\n{% include "partials/mesh.j2" %}\nrun {{ n_steps }}\n'
     )
     return tmp_path
 
 
 def test_a_deck_renders_every_value_through_deck_value(small_templates):
-    deck = engine.render("main.j2", {"plate_mesh": "plate.stl", "time_step_s": 5e-5,
-                                     "n_steps": 6458}, search_path=small_templates)
-    assert deck.splitlines() == ["units si", "fix plate all mesh/surface file plate.stl type 2",
-                                 "timestep 5e-05", "run 6458"]
+    deck = engine.render(
+        "main.j2",
+        {"plate_mesh": "plate.stl", "time_step_s": 5e-5, "n_steps": 6458},
+        search_path=small_templates,
+    )
+    assert deck.splitlines() == [
+        "units si",
+        "fix plate all mesh/surface file plate.stl type 2",
+        "timestep 5e-05",
+        "run 6458",
+    ]
 
 
 def test_a_variable_missing_from_the_context_is_a_deck_error(small_templates):
     with pytest.raises(DeckValueError):
-        engine.render("main.j2", {"plate_mesh": "plate.stl", "time_step_s": 5e-5},
-                      search_path=small_templates)
+        engine.render(
+            "main.j2", {"plate_mesh": "plate.stl", "time_step_s": 5e-5}, search_path=small_templates
+        )
 
 
 def test_a_variable_missing_in_a_partial_is_a_deck_error_too(small_templates):
     with pytest.raises(DeckValueError):
-        engine.render("main.j2", {"plate_mesh": "plate.stl", "n_steps": 10},
-                      search_path=small_templates)
+        engine.render(
+            "main.j2", {"plate_mesh": "plate.stl", "n_steps": 10}, search_path=small_templates
+        )
 
 
-@pytest.mark.xfail(strict=True, reason="finalize=deck_value receives the StrictUndefined before "
-                   "it fails, so the error says 'refusing to write a StrictUndefined' instead of "
-                   "naming the variable (render's UndefinedError branch is dead code)")
 def test_the_deck_error_names_the_missing_variable(small_templates):
     with pytest.raises(DeckValueError, match="n_steps"):
-        engine.render("main.j2", {"plate_mesh": "plate.stl", "time_step_s": 5e-5},
-                      search_path=small_templates)
+        engine.render(
+            "main.j2", {"plate_mesh": "plate.stl", "time_step_s": 5e-5}, search_path=small_templates
+        )
 
 
 def test_a_dataset_value_with_a_newline_cannot_reach_a_rendered_deck(small_templates):
@@ -157,8 +163,7 @@ def test_a_missing_template_is_an_engine_error(tmp_path):
         engine.render("nothing.j2", {}, search_path=tmp_path)
 
 
-def test_template_source_carries_every_partial_so_editing_one_changes_the_run_key(
-        small_templates):
+def test_template_source_carries_every_partial_so_editing_one_changes_the_run_key(small_templates):
     source = engine.template_source("main.j2", search_path=small_templates)
     assert "== main.j2" in source
     assert "mesh/surface file {{ plate_mesh }}" in source
@@ -183,8 +188,7 @@ def ten_sphere_clump():
     return shapes.fill_with_spheres(shapes.single_cut_normal(0.05, 0.04, 0.028), 10)
 
 
-def test_a_350_mm_drop_deck_with_e_0_707_is_complete_and_ready_for_liggghts(card,
-                                                                            ten_sphere_clump):
+def test_a_350_mm_drop_deck_with_e_0_707_is_complete_and_ready_for_liggghts(card, ten_sphere_clump):
     smoke = get_preset("smoke")
     spec = drop.drop_spec(card, ten_sphere_clump, 0.35, smoke, label="drop 350 mm")
     lines = squeezed(spec.deck)
@@ -192,17 +196,26 @@ def test_a_350_mm_drop_deck_with_e_0_707_is_complete_and_ready_for_liggghts(card
     assert "soft_particles yes" in lines
     assert "hard_particles yes" in lines
     assert "atom_modify map array sort 0 0" in lines
-    assert ("fix mat_e all property/global coefficientRestitution peratomtypepair 2 "
-            "0.79 0.707 0.707 0.5") in lines
-    assert ("fix mat_mu all property/global coefficientFriction peratomtypepair 2 "
-            "0.453 0.445 0.445 0.3") in lines
-    assert "fix mat_E all property/global youngsModulus peratomtype 3618000.0 200000000000.0" \
-        in lines
+    assert (
+        "fix mat_e all property/global coefficientRestitution peratomtypepair 2 "
+        "0.79 0.707 0.707 0.5"
+    ) in lines
+    assert (
+        "fix mat_mu all property/global coefficientFriction peratomtypepair 2 0.453 0.445 0.445 0.3"
+    ) in lines
+    assert (
+        "fix mat_E all property/global youngsModulus peratomtype 3618000.0 200000000000.0" in lines
+    )
     # at most 20 % of the Rayleigh step of the smallest sphere, as the study runs it
     dt = spec.parameters["time_step_s"]
     assert f"timestep {dt!r}" in lines
-    assert 0 < dt <= 0.20 * rayleigh_time_step(ten_sphere_clump.min_radius_m, 1200, 1.34e6,
-                                               0.35) * (1 + 1e-12)
+    assert (
+        0
+        < dt
+        <= 0.20
+        * rayleigh_time_step(ten_sphere_clump.min_radius_m, 1200, 1.34e6, 0.35)
+        * (1 + 1e-12)
+    )
     # the record spans the fall and a full rise: 2 sqrt(2 h / g) and a margin
     n_steps = int(next(ln for ln in lines if ln.startswith("run ") and ln != "run 1")[4:])
     assert n_steps * dt >= 2 * math.sqrt(2 * 0.35 / 9.81)
@@ -223,17 +236,22 @@ def test_a_drop_from_another_height_is_another_run(card, ten_sphere_clump, monke
 
 @pytest.mark.parametrize("height_m", [0.0, -0.35, 6.0, math.nan])
 def test_a_release_height_outside_0_to_5_m_is_refused(card, ten_sphere_clump, height_m):
-    with pytest.raises(Exception, match="release height"):
+    with pytest.raises(PotatodemError, match="release height"):
         drop.drop_spec(card, ten_sphere_clump, height_m, get_preset("smoke"), label="bad")
 
 
 @pytest.mark.liggghts
 def test_a_50_mm_smoke_drop_runs_and_bounces_once(card, ten_sphere_clump, tmp_path):
-    spec = drop.drop_spec(card.with_pair("friction", "potato", "steel", 0.0), ten_sphere_clump,
-                          0.05, get_preset("smoke"), label="drop 50 mm")
+    spec = drop.drop_spec(
+        card.with_pair("friction", "potato", "steel", 0.0),
+        ten_sphere_clump,
+        0.05,
+        get_preset("smoke"),
+        label="drop 50 mm",
+    )
     result = engine.run(spec.deck, tmp_path / "run", spec.inputs)
     out = spec.extract(result.run_dir)
-    assert out["release_gap_mm"] == pytest.approx(50.0, abs=2.0)
+    assert out["release_gap_mm"] == pytest.approx(50.0, abs=0.3)
     assert 0.0 < out["rebound_height_mm"] < out["release_gap_mm"]
     assert out["impact_speed_m_s"] == pytest.approx(math.sqrt(2 * 9.81 * 0.05), rel=0.03)
     assert 0.3 < out["apparent_restitution"] < 0.85
@@ -245,8 +263,19 @@ def test_a_50_mm_smoke_drop_runs_and_bounces_once(card, ten_sphere_clump, tmp_pa
 
 def test_dump_custom_reads_two_frames_of_six_spheres_with_a_step_column(liggghts_fixtures):
     atoms = engine.parse_dump_custom(liggghts_fixtures / "dump_custom.txt")
-    assert list(atoms.columns) == ["step", "id", "type", "mol", "x", "y", "z", "vx", "vy", "vz",
-                                   "radius"]
+    assert list(atoms.columns) == [
+        "step",
+        "id",
+        "type",
+        "mol",
+        "x",
+        "y",
+        "z",
+        "vx",
+        "vy",
+        "vz",
+        "radius",
+    ]
     # the frame at step 0 (before insertion) is empty and adds no rows
     assert atoms["step"].tolist() == [1000] * 6 + [2000] * 6
     at_1000 = atoms[atoms["step"] == 1000].set_index("id")
@@ -270,8 +299,6 @@ def test_dump_local_reads_two_bodies_per_frame_after_an_empty_first_frame(ligggh
     assert float(bodies.iloc[2]["c_xcm[3]"]) == 0.0108409
 
 
-@pytest.mark.xfail(strict=True, reason="parse_dump_custom/parse_dump_local: the empty step-0 "
-                   "frame is an object-dtype DataFrame and pd.concat makes every column object")
 def test_dump_columns_are_numbers_not_objects(liggghts_fixtures):
     atoms = engine.parse_dump_custom(liggghts_fixtures / "dump_custom.txt")
     bodies = engine.parse_dump_local(liggghts_fixtures / "dump_local.txt")
@@ -288,8 +315,7 @@ def test_fix_print_file_is_read_with_its_title_as_columns(liggghts_fixtures):
     assert track["z_m"].iloc[-1] == 0.0108409000055272
 
 
-def test_the_printed_height_at_0_2_s_is_body_1_in_the_local_dump_at_step_2000(
-        liggghts_fixtures):
+def test_the_printed_height_at_0_2_s_is_body_1_in_the_local_dump_at_step_2000(liggghts_fixtures):
     track = engine.parse_print(liggghts_fixtures / "print.txt")
     bodies = engine.parse_dump_local(liggghts_fixtures / "dump_local.txt")
     body_1 = bodies[(bodies["step"] == 2000) & (bodies["c_ida"] == 1)]
@@ -304,7 +330,8 @@ def test_fix_ave_time_file_is_read_with_its_second_comment_line_as_columns(liggg
 
 
 def test_a_falling_body_averaged_over_the_last_400_steps_sits_above_its_instant_height(
-        liggghts_fixtures):
+    liggghts_fixtures,
+):
     averages = engine.parse_ave_time(liggghts_fixtures / "ave_time.txt").set_index("TimeStep")
     track = engine.parse_print(liggghts_fixtures / "print.txt")
     at_1000 = track.loc[track["t_s"] == 0.1, "z_m"].iloc[0]  # dt 1e-4 s
@@ -472,7 +499,8 @@ def test_the_second_impact_does_not_count_as_the_rebound_apex():
     gap = gap.copy()
     gap[-1] = 1.0  # a spurious spike after the second touchdown
     assert drop.first_bounce(t, gap, vz, spin)["rebound_height_mm"] == pytest.approx(
-        0.707**2 * 350.0, rel=1e-9)
+        0.707**2 * 350.0, rel=1e-9
+    )
 
 
 def test_a_record_that_ends_while_the_tuber_still_rises_is_refused():

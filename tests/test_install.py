@@ -17,9 +17,21 @@ ROOT = Path(__file__).resolve().parents[1]
 def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-         "-w", str(out), str(ROOT)],
-        check=True, capture_output=True, text=True,
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(out),
+            str(ROOT),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
     )
     return next(out.glob("potatodem-*.whl"))
 
@@ -36,8 +48,22 @@ def test_the_wheel_contains_decks_meshes_and_the_dataset(wheel):
 
 def test_the_installed_package_finds_its_data_from_any_directory(wheel, tmp_path):
     target = tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
-                    str(target), str(wheel)], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--no-deps",
+            "-q",
+            "--target",
+            str(target),
+            str(wheel),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     env = {**os.environ, "PYTHONPATH": str(target)}
@@ -46,10 +72,22 @@ def test_the_installed_package_finds_its_data_from_any_directory(wheel, tmp_path
         "print(potatodem.__file__); print(r.templates_dir()); print(r.calibrations_dir());"
         "print(len(e.render('partials/contact.j2', {'time_step_s': 1e-4})))"
     )
-    out = subprocess.run([sys.executable, "-c", probe], cwd=elsewhere, env=env,
-                         capture_output=True, text=True, check=True).stdout.splitlines()
+    out = subprocess.run(
+        [sys.executable, "-c", probe],
+        cwd=elsewhere,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.splitlines()
     assert all(line.startswith(str(target)) for line in out[:3]), out
     assert int(out[3]) > 0
-    listed = subprocess.run([sys.executable, "-m", "potatodem", "datasets"], cwd=elsewhere,
-                            env=env, capture_output=True, text=True, check=True).stdout
+    listed = subprocess.run(
+        [sys.executable, "-m", "potatodem", "datasets"],
+        cwd=elsewhere,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert listed.startswith("dutch15") and str(target) in listed

@@ -33,9 +33,11 @@ def test_the_rayleigh_step_halves_with_the_radius_and_shrinks_for_a_stiffer_tube
 
 def test_the_study_runs_at_20_percent_of_the_rayleigh_step(card):
     assert card.time_step(0.005, 0.20) == pytest.approx(
-        0.20 * rayleigh_time_step(0.005, 1200, 1.34e6, 0.35), rel=1e-12)
+        0.20 * rayleigh_time_step(0.005, 1200, 1.34e6, 0.35), rel=1e-12
+    )
     assert card.time_step(0.005, 0.30) == pytest.approx(
-        0.30 * rayleigh_time_step(0.005, 1200, 1.34e6, 0.35), rel=1e-12)  # the limit itself
+        0.30 * rayleigh_time_step(0.005, 1200, 1.34e6, 0.35), rel=1e-12
+    )  # the limit itself
 
 
 def test_35_percent_of_the_rayleigh_step_is_refused_above_the_30_percent_limit(card):
@@ -90,17 +92,27 @@ def test_with_pair_changes_one_coefficient_in_a_copy(card):
 
 @pytest.mark.parametrize(
     ("prop", "value"),
-    [("restitution", 1.2), ("restitution", 0.0), ("restitution", 0.05), ("restitution", -0.7),
-     ("restitution", math.nan), ("friction", -0.1), ("friction", 11.0),
-     ("rolling_friction", math.inf), ("friction", "high")],
+    [
+        ("restitution", 1.2),
+        ("restitution", 0.0),
+        ("restitution", 0.05),
+        ("restitution", -0.7),
+        ("restitution", math.nan),
+        ("friction", -0.1),
+        ("friction", 11.0),
+        ("rolling_friction", math.inf),
+        ("friction", "high"),
+    ],
 )
 def test_with_pair_refuses_a_coefficient_out_of_range(card, prop, value):
     with pytest.raises(PotatodemError, match=f"potato-steel {prop}"):
         card.with_pair(prop, "potato", "steel", value)
 
 
-@pytest.mark.parametrize(("prop", "value"), [("restitution", 1.0), ("restitution", 0.051),
-                                             ("friction", 0.0), ("rolling_friction", 10.0)])
+@pytest.mark.parametrize(
+    ("prop", "value"),
+    [("restitution", 1.0), ("restitution", 0.051), ("friction", 0.0), ("rolling_friction", 10.0)],
+)
 def test_with_pair_accepts_the_ends_of_the_range(card, prop, value):
     assert card.with_pair(prop, "potato", "steel", value).pair(prop, "potato", "steel") == value
 

@@ -18,8 +18,9 @@ def unit_directions(n: int = 400) -> np.ndarray:
     i = np.arange(n) + 0.5
     polar = np.arccos(1 - 2 * i / n)
     azimuth = np.pi * (1 + 5**0.5) * i
-    return np.column_stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar),
-                            np.cos(polar)])
+    return np.column_stack(
+        [np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)]
+    )
 
 
 @pytest.fixture(scope="module")
@@ -52,15 +53,23 @@ def volume_error(clump) -> float:
 
 def test_a_normal_single_cut_piece_is_half_an_ellipsoid_with_its_cut_face_up(piece):
     assert piece.semi_axes_m == (L / 2, W / 2, T)
-    inside = piece.contains(np.array([[0, 0, -0.9 * T], [0.9 * L / 2, 0, -0.001],
-                                      [0, 0, 0.001], [0, 0, -1.01 * T], [0, 0.51 * W, -0.001]]))
+    inside = piece.contains(
+        np.array(
+            [
+                [0, 0, -0.9 * T],
+                [0.9 * L / 2, 0, -0.001],
+                [0, 0, 0.001],
+                [0, 0, -1.01 * T],
+                [0, 0.51 * W, -0.001],
+            ]
+        )
+    )
     assert inside.tolist() == [True, True, False, False, False]
 
 
 def test_an_uncut_ellipsoid_has_the_volume_4_3_pi_abc():
     whole = CutSolid((L / 2, W / 2, T))
-    assert whole.volume_m3() == pytest.approx(4 / 3 * math.pi * (L / 2) * (W / 2) * T,
-                                              rel=1e-12)
+    assert whole.volume_m3() == pytest.approx(4 / 3 * math.pi * (L / 2) * (W / 2) * T, rel=1e-12)
 
 
 def test_half_an_ellipsoid_has_half_its_volume(piece):
@@ -93,14 +102,13 @@ def test_clearance_is_the_distance_to_the_nearer_of_skin_and_cut_face(piece):
 
 def test_every_sphere_of_the_clump_lies_inside_the_piece(clump_26, piece):
     directions = unit_directions()
-    for centre, radius in zip(clump_26.centres_m, clump_26.radii_m):
+    for centre, radius in zip(clump_26.centres_m, clump_26.radii_m, strict=True):
         # the skin is a sampled surface: allow 0.01 mm
         for shell in (radius - 1e-5, 0.5 * radius):
             assert piece.contains(centre + shell * directions).all(), (centre, radius)
 
 
-def test_the_piece_gets_the_spheres_it_asked_for_none_smaller_than_35_percent(clump_10,
-                                                                             clump_26):
+def test_the_piece_gets_the_spheres_it_asked_for_none_smaller_than_35_percent(clump_10, clump_26):
     assert clump_10.n_spheres == 10 and clump_26.n_spheres == 26
     for clump in (clump_10, clump_26):
         assert clump.min_radius_m >= 0.35 * clump.radii_m.max()
@@ -137,8 +145,9 @@ def test_the_clump_sits_where_the_piece_is(mass_26, clump_26):
     assert solid["com_m"][2] == pytest.approx(-3 * T / 8, rel=0.02)
     assert union["com_m"][2] == pytest.approx(solid["com_m"][2], abs=0.002)
     assert union["mass_kg"] < solid["mass_kg"]
-    assert solid["mass_kg"] == pytest.approx(DENSITY * 2 / 3 * math.pi * (L / 2) * (W / 2) * T,
-                                             rel=0.01)
+    assert solid["mass_kg"] == pytest.approx(
+        DENSITY * 2 / 3 * math.pi * (L / 2) * (W / 2) * T, rel=0.01
+    )
     # the long axis (x) is the axis of least inertia of the piece and of the clump
     for inertia in (solid["inertia_kg_m2"], union["inertia_kg_m2"]):
         diagonal = np.diag(inertia)
@@ -147,8 +156,8 @@ def test_the_clump_sits_where_the_piece_is(mass_26, clump_26):
 
 
 def test_the_clump_reaches_down_to_the_skins_lowest_point(clump_26):
-    assert clump_26.lowest_point_m() == pytest.approx(T, abs=0.001)
-    assert clump_26.lowest_point_m() <= T + 1e-5
+    assert clump_26.extent_m() == pytest.approx(T, abs=0.001)
+    assert clump_26.extent_m() <= T + 1e-5
 
 
 def test_template_lines_carry_x_y_z_r_and_optionally_the_flesh_type(clump_10):

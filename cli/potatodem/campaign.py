@@ -120,8 +120,7 @@ class RunStore:
             if run_dir.exists():  # left over from a killed run
                 shutil.rmtree(run_dir)
             started = time.time()
-            outcome = engine.run(spec.deck, run_dir, spec.inputs, spec.timeout_s,
-                                 spec.stop_marker)
+            outcome = engine.run(spec.deck, run_dir, spec.inputs, spec.timeout_s, spec.stop_marker)
             try:
                 observables = spec.extract(run_dir)
             except EngineError:
@@ -164,8 +163,11 @@ def execute(
     def one(spec: RunSpec) -> RunOutcome:
         outcome = store.run(spec)
         if report:
-            how = "reused" if outcome.reused else (
-                f"ran in {outcome.result['engine']['wall_time_s']:.1f} s")
+            how = (
+                "reused"
+                if outcome.reused
+                else (f"ran in {outcome.result['engine']['wall_time_s']:.1f} s")
+            )
             report(f"  {spec.label}: {how} ({outcome.run_dir.name})")
         return outcome
 

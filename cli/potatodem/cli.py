@@ -26,8 +26,9 @@ class Potatodem(click.Group):
             click.echo(f"potatodem: error: {exc}", err=True)
             sys.exit(2)
         except click.exceptions.Abort:
-            click.echo("potatodem: interrupted; finished runs are kept and will be reused",
-                       err=True)
+            click.echo(
+                "potatodem: interrupted; finished runs are kept and will be reused", err=True
+            )
             sys.exit(130)
         except click.ClickException as exc:
             exc.show()
@@ -80,8 +81,9 @@ def check_command(dataset):
     click.echo(f"dataset {ds.name} at {ds.root}: valid")
     for test, rec in sorted(ds.recordings.items()):
         status = ds.get(f"tests.{test}.status", "measured")
-        click.echo(f"  {test:18s} {rec.grain:9s} {len(rec.table):3d} rows  {status}  "
-                   f"{rec.path.name}")
+        click.echo(
+            f"  {test:18s} {rec.grain:9s} {len(rec.table):3d} rows  {status}  {rec.path.name}"
+        )
     if ds.assumptions:
         click.echo(f"  {len(ds.assumptions)} assumed values (not measured):")
         for key, why in sorted(ds.assumptions.items()):
@@ -94,30 +96,72 @@ def calibrate():
 
 
 @calibrate.command("restitution")
-@click.option("--pair", type=click.Choice(["tuber-steel"]), default="tuber-steel",
-              show_default=True, help="Contact pair to calibrate (drop test for tuber-steel).")
-@click.option("--dataset", "dataset_name", default="dutch15", show_default=True,
-              help="Bundled dataset name or dataset directory.")
-@click.option("--preset", type=click.Choice(list(PRESETS)), default="quick", show_default=True,
-              help="Fidelity: clump resolution, sweep size, output rate.")
-@click.option("--range", "sweep_range", type=(float, float), default=None,
-              metavar="LOW HIGH", help="Swept restitution range [default: the dataset's, "
-              "the study's 0.684-0.726]; widened automatically if it misses the measurement.")
-@click.option("--points", type=click.IntRange(3, 50), default=None,
-              help="Sweep points [default: from the preset].")
-@click.option("--height", "height_mm", type=click.FloatRange(min=1.0), default=None,
-              help="Calibration release height in mm [default: the dataset's, 350].")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Results folder [default: potatodem-results/<dataset>].")
-@click.option("--runs", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Run store shared by all commands [default: $POTATODEM_RUNS or "
-              "potatodem-results/runs].")
-@click.option("--workers", type=click.IntRange(1, 256), default=None,
-              help="LIGGGHTS processes at a time [default: number of cores].")
+@click.option(
+    "--pair",
+    type=click.Choice(["tuber-steel"]),
+    default="tuber-steel",
+    show_default=True,
+    help="Contact pair to calibrate (drop test for tuber-steel).",
+)
+@click.option(
+    "--dataset",
+    "dataset_name",
+    default="dutch15",
+    show_default=True,
+    help="Bundled dataset name or dataset directory.",
+)
+@click.option(
+    "--preset",
+    type=click.Choice(list(PRESETS)),
+    default="quick",
+    show_default=True,
+    help="Fidelity: clump resolution, sweep size, output rate.",
+)
+@click.option(
+    "--range",
+    "sweep_range",
+    type=(float, float),
+    default=None,
+    metavar="LOW HIGH",
+    help="Swept restitution range [default: the dataset's, "
+    "the study's 0.684-0.726]; widened automatically if it misses the measurement.",
+)
+@click.option(
+    "--points",
+    type=click.IntRange(3, 50),
+    default=None,
+    help="Sweep points [default: from the preset].",
+)
+@click.option(
+    "--height",
+    "height_mm",
+    type=click.FloatRange(min=1.0),
+    default=None,
+    help="Calibration release height in mm [default: the dataset's, 350].",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Results folder [default: potatodem-results/<dataset>].",
+)
+@click.option(
+    "--runs",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Run store shared by all commands [default: $POTATODEM_RUNS or potatodem-results/runs].",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(1, 256),
+    default=None,
+    help="LIGGGHTS processes at a time [default: number of cores].",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
 @click.option("--quiet", is_flag=True, help="No progress lines.")
-def calibrate_restitution(pair, dataset_name, preset, sweep_range, points, height_mm, out, runs,
-                          workers, as_json, quiet):
+def calibrate_restitution(
+    pair, dataset_name, preset, sweep_range, points, height_mm, out, runs, workers, as_json, quiet
+):
     """Calibrate a restitution coefficient: sweep, fit, invert, confirm, validate."""
     from potatodem.campaign import RunStore, default_workers
     from potatodem.datasets import load_dataset
@@ -128,9 +172,15 @@ def calibrate_restitution(pair, dataset_name, preset, sweep_range, points, heigh
     out_dir = _results_dir(out, dataset.name) / f"restitution-{pair}"
     report = _quiet if quiet else _stderr
     result = calibrate_tuber_steel(
-        dataset, get_preset(preset), RunStore(_runs_dir(runs)), out_dir,
-        sweep_range=sweep_range, n_points=points, height_mm=height_mm,
-        workers=workers or default_workers(), report=report,
+        dataset,
+        get_preset(preset),
+        RunStore(_runs_dir(runs)),
+        out_dir,
+        sweep_range=sweep_range,
+        n_points=points,
+        height_mm=height_mm,
+        workers=workers or default_workers(),
+        report=report,
     )
     if as_json:
         click.echo(json.dumps(result, indent=2, sort_keys=True))

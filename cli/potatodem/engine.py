@@ -55,7 +55,7 @@ def deck_value(value) -> str:
             raise DeckValueError(f"refusing to write a non-finite number ({value}) into a deck")
         return repr(float(value))
     if isinstance(value, str):
-        if not _SAFE_NAME.match(value):
+        if not _SAFE_NAME.fullmatch(value):
             raise DeckValueError(
                 f"refusing to write {value!r} into a deck: only letters, digits, '_.+-' "
                 "and relative paths are allowed"
@@ -71,7 +71,8 @@ def _environment(search_path: str) -> jinja2.Environment:
     return jinja2.Environment(
         loader=jinja2.FileSystemLoader(search_path),
         undefined=jinja2.StrictUndefined,
-        finalize=deck_value,
+        # an undefined value must raise its own (named) error, not a formatting one
+        finalize=lambda v: str(v) if isinstance(v, jinja2.Undefined) else deck_value(v),
         autoescape=False,
         keep_trailing_newline=True,
         trim_blocks=True,
@@ -90,7 +91,9 @@ def render(template: str, context: dict, search_path: Path | None = None) -> str
     except jinja2.UndefinedError as exc:
         raise DeckValueError(f"deck template {template}: {exc.message}") from None
     except jinja2.TemplateNotFound as exc:
-        raise EngineError(f"deck template {exc.name} not found in {env.loader.searchpath}") from None
+        raise EngineError(
+            f"deck template {exc.name} not found in {env.loader.searchpath}"
+        ) from None
 
 
 def template_source(template: str, search_path: Path | None = None) -> str:
@@ -171,8 +174,12 @@ def run(
 
     with open(run_dir / "screen.txt", "w") as screen:
         proc = subprocess.Popen(
-            command, cwd=run_dir, stdout=screen, stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL, start_new_session=True,
+            command,
+            cwd=run_dir,
+            stdout=screen,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
         )
         # a blocking wait (Popen.wait with a timeout polls and adds up to 50 ms per run)
         timer = threading.Timer(timeout_s, kill_on_timeout, args=(proc,))
@@ -193,8 +200,11 @@ def run(
     log_path = run_dir / "log.liggghts"
     log_text = log_path.read_text(errors="replace") if log_path.exists() else ""
     screen_text = (run_dir / "screen.txt").read_text(errors="replace")
-    errors = [ln.strip() for ln in (screen_text + "\n" + log_text).splitlines()
-              if ln.lstrip().startswith("ERROR")]
+    errors = [
+        ln.strip()
+        for ln in (screen_text + "\n" + log_text).splitlines()
+        if ln.lstrip().startswith("ERROR")
+    ]
     stopped = stop_marker is not None and stop_marker in log_text
     if errors or (returncode != 0 and not stopped):
         reason = errors[0] if errors else f"exit status {returncode}, no ERROR line"
@@ -226,6 +236,11 @@ def important_warnings(log_text: str) -> list[str]:
 
 
 # --------------------------------------------------------------------------- parse
+def _numeric_frame(rows: list[list[str]], columns: list[str]) -> pd.DataFrame:
+    values = np.array(rows, dtype=float).reshape(len(rows), len(columns))
+    return pd.DataFrame(values, columns=columns)
+
+
 def parse_dump_custom(path: Path) -> pd.DataFrame:
     """All frames of a ``dump custom`` file as one table with a ``step`` column."""
     frames = []
@@ -240,7 +255,7 @@ def parse_dump_custom(path: Path) -> pd.DataFrame:
                 raise EngineError(f"{path}: unexpected dump layout near line {i + 9}")
             columns = header.split()[2:]
             rows = [ln.split() for ln in lines[i + 9 : i + 9 + n]]
-            frame = pd.DataFrame(rows, columns=columns).apply(pd.to_numeric)
+            frame = _numeric_frame(rows, columns)
             frame.insert(0, "step", step)
             frames.append(frame)
             i += 9 + n
@@ -265,7 +280,7 @@ def parse_dump_local(path: Path) -> pd.DataFrame:
                 j += 1
             columns = lines[j].split()[2:]
             rows = [ln.split() for ln in lines[j + 1 : j + 1 + n]]
-            frame = pd.DataFrame(rows, columns=columns).apply(pd.to_numeric)
+            frame = _numeric_frame(rows, columns)
             frame.insert(0, "step", step)
             frames.append(frame)
             i = j + 1 + n

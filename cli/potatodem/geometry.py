@@ -6,8 +6,8 @@ LIGGGHTS reads only ASCII STL (a binary file reads as an empty mesh).
 
 from __future__ import annotations
 
-
 import tempfile
+import warnings
 from pathlib import Path
 
 import meshio
@@ -41,7 +41,6 @@ def read_stl(text: str) -> meshio.Mesh:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "mesh.stl"
         path.write_text(text)
-        return meshio.read(path)
-
-
-__all__ = ["plate", "stl_text", "write_stl", "read_stl"]
+        with warnings.catch_warnings():  # meshio's binary-size probe overflows on ASCII
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return meshio.read(path, file_format="stl")

@@ -64,8 +64,11 @@ def _pair_key(a: str, b: str) -> tuple[str, str]:
     return tuple(sorted((a, b)))  # type: ignore[return-value]
 
 
-_PAIR_LIMITS = {"restitution": (0.05, 1.0, True), "friction": (0.0, 10.0, False),
-                "rolling_friction": (0.0, 10.0, False)}
+_PAIR_LIMITS = {
+    "restitution": (0.05, 1.0, True),
+    "friction": (0.0, 10.0, False),
+    "rolling_friction": (0.0, 10.0, False),
+}
 
 
 @dataclass(frozen=True)
@@ -128,8 +131,7 @@ class MaterialCard:
             min_radius_m, self.density_kg_m3, self.shear_modulus_pa, self.poisson_ratio["potato"]
         )
         if impact_speed_m_s:
-            step = min(step, self.contact_time(min_radius_m, impact_speed_m_s)
-                       / steps_per_contact)
+            step = min(step, self.contact_time(min_radius_m, impact_speed_m_s) / steps_per_contact)
         return step
 
     def contact_time(self, radius_m: float, impact_speed_m_s: float) -> float:
@@ -161,8 +163,10 @@ def card_from_dataset(dataset) -> MaterialCard:
     card = MaterialCard(
         density_kg_m3=float(density),
         shear_modulus_pa=float(shear),
-        poisson_ratio={"potato": float(nu_potato),
-                       "steel": float(dataset.get("material.steel.poisson_ratio"))},
+        poisson_ratio={
+            "potato": float(nu_potato),
+            "steel": float(dataset.get("material.steel.poisson_ratio")),
+        },
         youngs_modulus_pa={
             "potato": youngs_modulus_from_shear(float(shear), float(nu_potato)),
             "steel": float(dataset.get("material.steel.youngs_modulus_pa")),

@@ -37,16 +37,26 @@ def restitution_summary(result: dict) -> str:
         "clump damps more than one sphere",
     ]
     table = Table(title="Confirmation and validation at the calibrated e", title_justify="left")
-    for col in ("release (mm)", "measured (mm)", "simulated (mm)", "error", "within sd",
-                "apparent e"):
+    for col in (
+        "release (mm)",
+        "measured (mm)",
+        "simulated (mm)",
+        "error",
+        "within sd",
+        "apparent e",
+    ):
         table.add_column(col, justify="right")
-    rows = sorted([result["confirmation"], *result["validation"]],
-                  key=lambda r: r["release_height_mm"])
+    rows = sorted(
+        [result["confirmation"], *result["validation"]], key=lambda r: r["release_height_mm"]
+    )
     for r in rows:
         table.add_row(
-            f"{r['release_height_mm']:g}", f"{r['measured_rebound_mm']:g} ± {r['measured_sd_mm']:g}",
-            f"{r['simulated_rebound_mm']:.1f}", f"{100 * r['relative_error']:+.2f} %",
-            "yes" if r["within_measured_sd"] else "NO", f"{r['apparent_restitution']:.3f}",
+            f"{r['release_height_mm']:g}",
+            f"{r['measured_rebound_mm']:g} ± {r['measured_sd_mm']:g}",
+            f"{r['simulated_rebound_mm']:.1f}",
+            f"{100 * r['relative_error']:+.2f} %",
+            "yes" if r["within_measured_sd"] else "NO",
+            f"{r['apparent_restitution']:.3f}",
         )
     runs = result["runs"]
     eng = result["engine"]

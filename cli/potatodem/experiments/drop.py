@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy import optimize
 
 from potatodem import engine
 from potatodem.campaign import RunSpec
@@ -24,26 +25,38 @@ from potatodem.shapes import Clump
 GRAVITY_M_S2 = 9.81
 PLATE_SIZE_M = 0.4
 PLATE_MESH = "plate_400mm.stl"  # geometry.plate(PLATE_SIZE_M, PLATE_SIZE_M), shipped
-RELEASE_TOLERANCE_M = 0.0005  # slack of the insertion slab around the bounding sphere
+RELEASE_TOLERANCE_M = 0.0002  # slack of the insertion slab around the bounding sphere
 EXTRACTOR = "drop/1"
 SEEDS = {"seed_template": 15485863, "seed_distribution": 15485867, "seed_insert": 32452843}
 
 
 @dataclass(frozen=True)
 class DropGeometry:
-    """Where the clump's centre of mass sits relative to its lowest point, and its reach."""
+    """Where the clump's centre of mass sits above its lowest point, and its reach.
+
+    ``insert/pack ... all_in yes`` keeps a sphere of LIGGGHTS's bounding radius, centred
+    on the centre of mass, inside the insertion region (checked: a slab centred that
+    way releases within 0.1 mm of the nominal height). LIGGGHTS's bounding radius is,
+    to 0.01 mm, the smallest sphere enclosing all of the clump's spheres, found here by
+    direct minimisation.
+    """
 
     com_above_lowest_m: float
     bounding_radius_m: float
 
     @classmethod
-    def of(cls, clump: Clump, density_kg_m3: float, com_m=None) -> DropGeometry:
-        """From the clump; ``com_m`` saves the Monte Carlo when it is already known."""
-        com = com_m if com_m is not None else clump.mass_properties(density_kg_m3)["clump"][
-            "com_m"]
+    def of(cls, clump: Clump, com_m: np.ndarray) -> DropGeometry:
+        def reach(centre):
+            return float((np.linalg.norm(clump.centres_m - centre, axis=1) + clump.radii_m).max())
+
+        best = optimize.minimize(
+            reach,
+            clump.centres_m.mean(axis=0),
+            method="Nelder-Mead",
+            options={"xatol": 1e-8, "fatol": 1e-9, "maxiter": 20000},
+        )
         lowest = float((clump.centres_m[:, 2] - clump.radii_m).min())
-        reach = np.linalg.norm(clump.centres_m - com, axis=1) + clump.radii_m
-        return cls(com_above_lowest_m=float(com[2] - lowest), bounding_radius_m=float(reach.max()))
+        return cls(com_above_lowest_m=float(com_m[2] - lowest), bounding_radius_m=float(best.fun))
 
 
 def drop_spec(
@@ -55,22 +68,30 @@ def drop_spec(
     geometry_: DropGeometry | None = None,
 ) -> RunSpec:
     """The run that drops ``clump`` from ``release_height_m`` (gap under its lowest point)."""
-    release_height_m = check_range("release height (m)", release_height_m, 0.0, 5.0,
-                                   open_low=True)
-    shape = geometry_ or DropGeometry.of(clump, card.density_kg_m3)
+    release_height_m = check_range("release height (m)", release_height_m, 0.0, 5.0, open_low=True)
+    shape = geometry_ or DropGeometry.of(
+        clump, clump.mass_properties(card.density_kg_m3)["clump"]["com_m"]
+    )
     fall_s = math.sqrt(2.0 * release_height_m / GRAVITY_M_S2)
-    dt = card.time_step(clump.min_radius_m, preset.time_step_fraction,
-                        impact_speed_m_s=GRAVITY_M_S2 * fall_s)
+    dt = card.time_step(
+        clump.min_radius_m, preset.time_step_fraction, impact_speed_m_s=GRAVITY_M_S2 * fall_s
+    )
     # fall, rise to at most the release height (e <= 1), and a margin to see the apex
     n_steps = int(math.ceil((2.0 * fall_s + 0.05) / dt))
     print_every = max(1, int(round(preset.output_interval_s / dt)))
-    com_z = release_height_m + shape.com_above_lowest_m
+    centre_z = release_height_m + shape.com_above_lowest_m
     half = shape.bounding_radius_m + RELEASE_TOLERANCE_M
     reach = PLATE_SIZE_M / 4.0
-    top = com_z + 2.0 * shape.bounding_radius_m + 0.05
+    top = centre_z + 2.0 * shape.bounding_radius_m + 0.05
     context = {
-        "box": [-PLATE_SIZE_M / 2 - 0.05, PLATE_SIZE_M / 2 + 0.05,
-                -PLATE_SIZE_M / 2 - 0.05, PLATE_SIZE_M / 2 + 0.05, -0.02, top],
+        "box": [
+            -PLATE_SIZE_M / 2 - 0.05,
+            PLATE_SIZE_M / 2 + 0.05,
+            -PLATE_SIZE_M / 2 - 0.05,
+            PLATE_SIZE_M / 2 + 0.05,
+            -0.02,
+            top,
+        ],
         "n_types": len(ATOM_TYPES),
         "neighbor_skin_m": 0.003,
         **card.deck_context(),
@@ -83,7 +104,7 @@ def drop_spec(
         "sphere_radius_m": float(clump.radii_m[0]),
         "density_kg_m3": card.density_kg_m3,
         "mc_tries": preset.template_mc_tries,
-        "release_region": [-reach, reach, -reach, reach, com_z - half, com_z + half],
+        "release_region": [-reach, reach, -reach, reach, centre_z - half, centre_z + half],
         "release_tolerance_mm": RELEASE_TOLERANCE_M * 1000,
         "print_every": print_every,
         "n_steps": n_steps,
@@ -114,8 +135,12 @@ def drop_spec(
 def extract(run_dir: Path) -> dict:
     """Release gap, first-bounce rebound and the speeds around the first impact."""
     track = engine.parse_print(Path(run_dir) / "track.txt")
-    return first_bounce(track["t_s"].to_numpy(), track["gap_m"].to_numpy(),
-                        track["vz_m_s"].to_numpy(), track["spin_rad_s"].to_numpy())
+    return first_bounce(
+        track["t_s"].to_numpy(),
+        track["gap_m"].to_numpy(),
+        track["vz_m_s"].to_numpy(),
+        track["spin_rad_s"].to_numpy(),
+    )
 
 
 def first_bounce(t, gap, vz, spin) -> dict:
@@ -155,9 +180,10 @@ def first_bounce(t, gap, vz, spin) -> dict:
 def rebound_at_nominal(observables: dict, release_height_m: float) -> float:
     """Rebound (mm) scaled to the nominal release height.
 
-    The insertion slab places the clump within +-0.5 mm of the nominal height; the
-    rebound is scaled by nominal/actual release gap (exact for a speed-independent
-    restitution, and the correction is below 0.2 %).
+    The insertion slab places the clump within a few tenths of a millimetre of the
+    nominal height; the rebound is scaled by nominal/actual release gap (exact for a
+    speed-independent restitution; the gap of the actual release is in the result).
     """
-    return observables["rebound_height_mm"] * (release_height_m * 1000
-                                               / observables["release_gap_mm"])
+    return observables["rebound_height_mm"] * (
+        release_height_m * 1000 / observables["release_gap_mm"]
+    )

@@ -23,8 +23,7 @@ class PolynomialFit:
         y = np.asarray(y, dtype=float)
         if len(x) < self.degree + 1:
             raise PotatodemError(
-                f"a degree-{self.degree} fit needs at least {self.degree + 1} points, "
-                f"got {len(x)}"
+                f"a degree-{self.degree} fit needs at least {self.degree + 1} points, got {len(x)}"
             )
         self.coef_ = np.polynomial.polynomial.polyfit(x, y, self.degree)
         residual = y - self.predict(x)
@@ -37,8 +36,9 @@ class PolynomialFit:
     def predict(self, x):
         return np.polynomial.polynomial.polyval(np.asarray(x, dtype=float), self.coef_)
 
-    def invert(self, y_target: float, x_range: tuple[float, float] | None = None,
-               margin: float = 0.5) -> float | None:
+    def invert(
+        self, y_target: float, x_range: tuple[float, float] | None = None, margin: float = 0.5
+    ) -> float | None:
         """The x in ``x_range`` (default: the fitted range widened by ``margin`` of its
         width on each side) where the fit equals ``y_target``; None when there is none.
 
@@ -65,5 +65,10 @@ class PolynomialFit:
         return f"{y_name} = " + " ".join(terms).lstrip("+")
 
     def to_dict(self) -> dict:
-        return {"degree": self.degree, "coefficients_ascending": list(map(float, self.coef_)),
-                "r2": self.r2_, "rmse": self.rmse_, "x_range": list(self.x_range_)}
+        return {
+            "degree": self.degree,
+            "coefficients_ascending": list(map(float, self.coef_)),
+            "r2": self.r2_,
+            "rmse": self.rmse_,
+            "x_range": list(self.x_range_),
+        }

@@ -3,8 +3,7 @@
 from potatodem.shapes.clump import CUT_FACE, SKIN, Clump, fill_with_spheres
 from potatodem.shapes.solid import Cut, CutSolid
 
-__all__ = ["CUT_FACE", "SKIN", "Clump", "Cut", "CutSolid", "fill_with_spheres",
-           "single_cut_normal"]
+__all__ = ["CUT_FACE", "SKIN", "Clump", "Cut", "CutSolid", "fill_with_spheres", "single_cut_normal"]
 
 
 def single_cut_normal(length_m: float, width_m: float, thickness_m: float) -> CutSolid:

@@ -45,7 +45,7 @@ class Clump:
     def union_contains(self, points: np.ndarray) -> np.ndarray:
         """Boolean mask of the points (N x 3) inside at least one sphere."""
         inside = np.zeros(len(points), dtype=bool)
-        for centre, radius in zip(self.centres_m, self.radii_m):
+        for centre, radius in zip(self.centres_m, self.radii_m, strict=True):
             inside |= ((points - centre) ** 2).sum(axis=1) <= radius**2
         return inside
 
@@ -62,19 +62,27 @@ class Clump:
         pts = rng.uniform(lo, hi, size=(n, 3))
         box = float(np.prod(hi - lo))
         out = {}
-        for name, mask in (("clump", self.union_contains(pts)), ("solid", self.solid.contains(pts))):
+        for name, mask in (
+            ("clump", self.union_contains(pts)),
+            ("solid", self.solid.contains(pts)),
+        ):
             inside = pts[mask]
             volume = box * mask.mean()
             com = inside.mean(axis=0)
             r = inside - com
             mass = density_kg_m3 * volume
             inertia = mass * (np.eye(3) * (r**2).sum(axis=1).mean() - (r.T @ r) / len(r))
-            out[name] = {"volume_m3": volume, "com_m": com, "inertia_kg_m2": inertia, "mass_kg": mass}
+            out[name] = {
+                "volume_m3": volume,
+                "com_m": com,
+                "inertia_kg_m2": inertia,
+                "mass_kg": mass,
+            }
         return out
 
-    def lowest_point_m(self, direction: np.ndarray = np.array([0.0, 0.0, -1.0])) -> float:
+    def extent_m(self, direction=(0.0, 0.0, -1.0)) -> float:
         """Extent of the clump along ``direction`` (metres), measured from the frame origin."""
-        return float((self.centres_m @ direction + self.radii_m).max())
+        return float((self.centres_m @ np.asarray(direction) + self.radii_m).max())
 
     def to_template_lines(self, flesh_type: int | None = None) -> list[str]:
         """Lines of a LIGGGHTS multisphere template file (``x y z r`` in metres).
@@ -83,7 +91,7 @@ class Clump:
         (skin spheres get type 1); LIGGGHTS 3.8.0 reads but does not apply it.
         """
         lines = []
-        for c, r, face in zip(self.centres_m, self.radii_m, self.faces):
+        for c, r, face in zip(self.centres_m, self.radii_m, self.faces, strict=True):
             row = f"{c[0]:.9e} {c[1]:.9e} {c[2]:.9e} {r:.9e}"
             if flesh_type is not None:
                 row += f" {flesh_type if face == CUT_FACE else 1}"
@@ -121,7 +129,7 @@ def fill_with_spheres(
     samples = solid.sample_interior(n_samples, seed=seed + 1)
     sample_tree = cKDTree(samples)
     rows, cols = [], []
-    for i, (c, r) in enumerate(zip(grid, radii)):
+    for i, (c, r) in enumerate(zip(grid, radii, strict=True)):
         hit = sample_tree.query_ball_point(c, r)
         rows.extend([i] * len(hit))
         cols.extend(hit)

@@ -27,18 +27,23 @@ def clump_for_specimen(dataset, specimen: str, preset: Preset) -> tuple[Clump, d
         raise PotatodemError(
             f"no clump builder for specimen '{specimen}' (known: {', '.join(SHAPE_BUILDERS)})"
         )
-    dims_mm = tuple(float(dataset.get(f"specimens.{specimen}.{k}"))
-                    for k in ("length_mm", "width_mm", "thickness_mm"))
-    clump = _clump(specimen, tuple(d / 1000.0 for d in dims_mm), preset.clump_spheres,
-                   preset.clump_grid_points)
+    dims_mm = tuple(
+        float(dataset.get(f"specimens.{specimen}.{k}"))
+        for k in ("length_mm", "width_mm", "thickness_mm")
+    )
+    clump = _clump(
+        specimen, tuple(d / 1000.0 for d in dims_mm), preset.clump_spheres, preset.clump_grid_points
+    )
     props = clump.mass_properties(float(dataset.get("material.potato.density_kg_m3")))
     solid, union = props["solid"], props["clump"]
     inertia_error = np.diag(union["inertia_kg_m2"]) / np.diag(solid["inertia_kg_m2"]) - 1.0
     info = {
         "specimen": specimen,
-        "dimensions_mm": dict(zip(("length", "width", "thickness"), dims_mm)),
-        "dimensions_assumed": any(dataset.is_assumed(f"specimens.{specimen}.{k}")
-                                  for k in ("length_mm", "width_mm", "thickness_mm")),
+        "dimensions_mm": dict(zip(("length", "width", "thickness"), dims_mm, strict=True)),
+        "dimensions_assumed": any(
+            dataset.is_assumed(f"specimens.{specimen}.{k}")
+            for k in ("length_mm", "width_mm", "thickness_mm")
+        ),
         "n_spheres": clump.n_spheres,
         "n_cut_face_spheres": clump.faces.count("cut"),
         "min_radius_mm": clump.min_radius_m * 1000,
@@ -53,11 +58,15 @@ def clump_for_specimen(dataset, specimen: str, preset: Preset) -> tuple[Clump, d
     return clump, info
 
 
-def material_card_text(card: MaterialCard, title: str,
-                       calibrated: list[tuple[str, float, str]]) -> str:
+def material_card_text(
+    card: MaterialCard, title: str, calibrated: list[tuple[str, float, str]]
+) -> str:
     """A LIGGGHTS include file of the card, saying which values were calibrated here."""
-    lines = [f"# {title}", f"# written by potatodem {__version__} for {engine.version()}",
-             "# atom types: 1 potato, 2 steel; matrices are row-major over (potato, steel)"]
+    lines = [
+        f"# {title}",
+        f"# written by potatodem {__version__} for {engine.version()}",
+        "# atom types: 1 potato, 2 steel; matrices are row-major over (potato, steel)",
+    ]
     for name, value, how in calibrated:
         lines.append(f"# calibrated: {name} = {value:.4f} ({how})")
     lines.append("# other values: the dataset's [contact] table (see its assumptions)")

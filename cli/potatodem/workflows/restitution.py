@@ -45,18 +45,28 @@ class SweepPoint:
 class DropCampaign:
     """Drop runs at one release height for the given restitutions, through the run store."""
 
-    def __init__(self, store: RunStore, card, clump, preset: Preset, workers: int,
-                 report: Callable[[str], None], com_m=None):
+    def __init__(
+        self,
+        store: RunStore,
+        card,
+        clump,
+        preset: Preset,
+        workers: int,
+        report: Callable[[str], None],
+        com_m: np.ndarray,
+    ):
         self.store, self.card, self.clump, self.preset = store, card, clump, preset
         self.workers, self.report = workers, report
-        self.shape = drop.DropGeometry.of(clump, card.density_kg_m3, com_m)
+        self.shape = drop.DropGeometry.of(clump, com_m)
         self.outcomes = []
 
     def run(self, restitutions, release_height_m: float) -> list[SweepPoint]:
         specs = [
             drop.drop_spec(
                 self.card.with_pair("restitution", "potato", "steel", float(e)),
-                self.clump, release_height_m, self.preset,
+                self.clump,
+                release_height_m,
+                self.preset,
                 label=f"drop {release_height_m * 1000:.0f} mm, e = {e:.4f}",
                 geometry_=self.shape,
             )
@@ -65,15 +75,25 @@ class DropCampaign:
         outcomes = execute(self.store, specs, self.workers, self.report)
         self.outcomes.extend(outcomes)
         return [
-            SweepPoint(float(e), drop.rebound_at_nominal(o.result["observables"],
-                                                         release_height_m),
-                       o.run_dir.name, o.result["observables"])
-            for e, o in zip(restitutions, outcomes)
+            SweepPoint(
+                float(e),
+                drop.rebound_at_nominal(o.result["observables"], release_height_m),
+                o.run_dir.name,
+                o.result["observables"],
+            )
+            for e, o in zip(restitutions, outcomes, strict=True)
         ]
 
 
-def bracket_sweep(campaign: DropCampaign, low: float, high: float, n_points: int,
-                  target_mm: float, height_m: float, notes: list[str]):
+def bracket_sweep(
+    campaign: DropCampaign,
+    low: float,
+    high: float,
+    n_points: int,
+    target_mm: float,
+    height_m: float,
+    notes: list[str],
+):
     """Sweep [low, high]; widen outward until the rebounds bracket ``target_mm``.
 
     Returns the points of the final window (the one the fit uses) and every point run.
@@ -156,14 +176,22 @@ def calibrate_tuber_steel(
 
     specimen = dataset.get("tests.drop.specimen")
     clump, clump_info = clump_for_specimen(dataset, specimen, preset)
-    campaign = DropCampaign(store, card, clump, preset, workers, report,
-                            com_m=np.array(clump_info["com_clump_frame_mm"]) / 1000)
+    campaign = DropCampaign(
+        store,
+        card,
+        clump,
+        preset,
+        workers,
+        report,
+        com_m=np.array(clump_info["com_clump_frame_mm"]) / 1000,
+    )
     height_m = height_mm / 1000.0
     notes: list[str] = []
 
     report(f"sweeping e over {low:.3f}–{high:.3f} at {height_mm:g} mm ({n_points} runs)")
-    points, all_points, window = bracket_sweep(campaign, low, high, n_points, target,
-                                               height_m, notes)
+    points, all_points, window = bracket_sweep(
+        campaign, low, high, n_points, target, height_m, notes
+    )
     for line in notes:
         report(line)
     if notes:  # a widened bracket may be coarse: refine around the crossing
@@ -171,8 +199,10 @@ def calibrate_tuber_steel(
         hs = np.array([p.rebound_mm for p in points])
         guess = float(np.interp(target, hs, es))
         half = (high - low) / 2.0
-        refined = (max(guess - half, RESTITUTION_LIMITS[0]), min(guess + half,
-                                                                  RESTITUTION_LIMITS[1]))
+        refined = (
+            max(guess - half, RESTITUTION_LIMITS[0]),
+            min(guess + half, RESTITUTION_LIMITS[1]),
+        )
         report(f"refining the sweep around e ≈ {guess:.3f}: {refined[0]:.3f}–{refined[1]:.3f}")
         fine = campaign.run(np.linspace(refined[0], refined[1], n_points), height_m)
         all_points.extend(fine)
@@ -230,8 +260,7 @@ def calibrate_tuber_steel(
     for o in outcomes:  # the first use of a run says whether this invocation ran it
         unique.setdefault(o.run_dir.name, o)
     loop_s = sum(o.result["engine"]["loop_time_s"] for o in unique.values())
-    engine_wall_s = sum(o.result["engine"]["wall_time_s"] for o in unique.values()
-                        if not o.reused)
+    engine_wall_s = sum(o.result["engine"]["wall_time_s"] for o in unique.values() if not o.reused)
     warnings = sorted({w for o in unique.values() for w in o.result["engine"]["warnings"]})
     study_value = float(dataset.get("contact.potato_steel_restitution"))
     result = {
@@ -242,17 +271,25 @@ def calibrate_tuber_steel(
         "dataset_path": str(dataset.root),
         "preset": preset.name,
         "datum": "heights are the gap between the tuber's lowest point and the plate",
-        "measured": {"release_height_mm": height_mm, "rebound_mean_mm": target,
-                     "rebound_sd_mm": target_sd, "n": target_n},
+        "measured": {
+            "release_height_mm": height_mm,
+            "rebound_mean_mm": target,
+            "rebound_sd_mm": target_sd,
+            "n": target_n,
+        },
         "sweep": {
             "initial_range": [low, high],
             "widened": bool(notes),
             "notes": notes,
             "fit_window": list(window),
-            "points": [{"restitution": p.restitution, "rebound_mm": p.rebound_mm, "run": p.run}
-                       for p in points],
-            "all_points": [{"restitution": p.restitution, "rebound_mm": p.rebound_mm,
-                            "run": p.run} for p in all_points],
+            "points": [
+                {"restitution": p.restitution, "rebound_mm": p.rebound_mm, "run": p.run}
+                for p in points
+            ],
+            "all_points": [
+                {"restitution": p.restitution, "rebound_mm": p.rebound_mm, "run": p.run}
+                for p in all_points
+            ],
         },
         "fit": {**fit.to_dict(), "equation": fit.equation("e", "rebound_mm")},
         "calibrated": {
@@ -267,7 +304,8 @@ def calibrate_tuber_steel(
         "clump": clump_info,
         "friction_during_drop": friction,
         "assumptions": sorted(
-            k for k in dataset.assumptions
+            k
+            for k in dataset.assumptions
             if k.startswith(("material", f"specimens.{specimen}", "tests.drop"))
         ),
         "runs": {
@@ -282,8 +320,7 @@ def calibrate_tuber_steel(
             "process_wall_time_s": engine_wall_s,
             "warnings": warnings,
         },
-        "tool": {"potatodem_version": __version__,
-                 "wall_time_s": time.perf_counter() - started},
+        "tool": {"potatodem_version": __version__, "wall_time_s": time.perf_counter() - started},
     }
     write_outputs(result, calibrated_card, out_dir)
     return result
@@ -296,12 +333,24 @@ def write_outputs(result: dict, card, out_dir: Path) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     include = out_dir / "material-card.liggghts"
     plot = out_dir / "restitution-tuber-steel.png"
-    result["files"] = {"result": str(out_dir / "result.json"), "include": str(include),
-                       "plot": str(plot)}
-    write_text_atomic(include, material_card_text(
-        card, title=f"potatodem material card: dataset {result['dataset']}",
-        calibrated=[("potato-steel coefficientRestitution", result["calibrated"]["value"],
-                     "drop test, " + result["preset"] + " preset")],
-    ))
+    result["files"] = {
+        "result": str(out_dir / "result.json"),
+        "include": str(include),
+        "plot": str(plot),
+    }
+    write_text_atomic(
+        include,
+        material_card_text(
+            card,
+            title=f"potatodem material card: dataset {result['dataset']}",
+            calibrated=[
+                (
+                    "potato-steel coefficientRestitution",
+                    result["calibrated"]["value"],
+                    "drop test, " + result["preset"] + " preset",
+                )
+            ],
+        ),
+    )
     plots.restitution_plot(result, plot)
     write_json_atomic(out_dir / "result.json", result)
