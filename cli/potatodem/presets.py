@@ -23,9 +23,33 @@ class Preset:
 
 
 PRESETS = {
-    "smoke": Preset("smoke", 10, 16, 100_000, 3, 0.20, 0.002),
-    "quick": Preset("quick", 26, 24, 300_000, 5, 0.20, 0.001),
-    "paper": Preset("paper", 50, 32, 1_000_000, 7, 0.20, 0.0005),
+    "smoke": Preset(
+        name="smoke",
+        clump_spheres=10,
+        clump_grid_points=16,
+        template_mc_tries=100_000,
+        sweep_points=3,
+        time_step_fraction=0.20,
+        output_interval_s=0.002,
+    ),
+    "quick": Preset(
+        name="quick",
+        clump_spheres=26,
+        clump_grid_points=24,
+        template_mc_tries=300_000,
+        sweep_points=5,
+        time_step_fraction=0.20,
+        output_interval_s=0.001,
+    ),
+    "paper": Preset(
+        name="paper",
+        clump_spheres=50,
+        clump_grid_points=32,
+        template_mc_tries=1_000_000,
+        sweep_points=7,
+        time_step_fraction=0.20,
+        output_interval_s=0.0005,
+    ),
 }
 
 # The study runs every test at 20 % of the Rayleigh step; above 30 % Hertz contacts of
