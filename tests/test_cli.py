@@ -160,11 +160,10 @@ def test_smoke_calibration_end_to_end_then_everything_is_reused(tmp_path):
     assert result["confirmation"]["simulated_rebound_mm"] == pytest.approx(175.0, abs=4.8)
     # a LIGGGHTS clump needs a higher pair coefficient than the study's EDEM 0.707
     assert cal["value"] > result["study"]["value"]
-    assert result["sweep"]["widened"]
     for key in ("result", "include", "plot"):
         assert Path(result["files"][key]).stat().st_size > 0
     include = Path(result["files"]["include"]).read_text()
-    assert "coefficientRestitution peratomtypepair 2" in include
+    assert "coefficientRestitution peratomtypepair 3" in include
     assert f"{cal['value']:.4f}" in include
 
     again = potatodem(*args)

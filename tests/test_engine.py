@@ -197,14 +197,16 @@ def test_a_350_mm_drop_deck_with_e_0_707_is_complete_and_ready_for_liggghts(card
     assert "hard_particles yes" in lines
     assert "atom_modify map array sort 0 0" in lines
     assert (
-        "fix mat_e all property/global coefficientRestitution peratomtypepair 2 "
-        "0.79 0.707 0.707 0.5"
+        "fix mat_e all property/global coefficientRestitution peratomtypepair 3 "
+        "0.79 0.707 0.79 0.707 0.5 0.707 0.79 0.707 0.79"
     ) in lines
     assert (
-        "fix mat_mu all property/global coefficientFriction peratomtypepair 2 0.453 0.445 0.445 0.3"
+        "fix mat_mu all property/global coefficientFriction peratomtypepair 3 "
+        "0.453 0.445 0.453 0.445 0.3 0.445 0.453 0.445 0.453"
     ) in lines
     assert (
-        "fix mat_E all property/global youngsModulus peratomtype 3618000.0 200000000000.0" in lines
+        "fix mat_E all property/global youngsModulus peratomtype 3618000.0 200000000000.0 "
+        "3618000.0" in lines
     )
     # at most 20 % of the Rayleigh step of the smallest sphere, as the study runs it
     dt = spec.parameters["time_step_s"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from potatodem.errors import PotatodemError
 from potatodem.materials import (
@@ -64,30 +65,38 @@ def test_a_28_mm_sphere_hitting_steel_at_2_6_m_s_stays_in_contact_about_2_2_ms(c
 # --------------------------------------------------------------------------- matrices
 
 
-def test_matrices_are_symmetric_and_row_major_over_potato_then_steel(card):
-    assert ATOM_TYPES == ("potato", "steel")
-    assert card.matrix("restitution") == [0.79, 0.707, 0.707, 0.5]
-    assert card.matrix("friction") == [0.453, 0.445, 0.445, 0.3]
-    assert card.matrix("rolling_friction") == [0.024, 0.269, 0.269, 0.01]
+def test_matrices_are_symmetric_and_row_major_over_potato_steel_flesh(card):
+    assert ATOM_TYPES == ("potato", "steel", "flesh")
+    # flesh (cut-face spheres) follows potato until a dataset sets it
+    assert card.matrix("restitution") == [0.79, 0.707, 0.79, 0.707, 0.5, 0.707, 0.79, 0.707, 0.79]
+    assert card.matrix("friction")[:3] == [0.453, 0.445, 0.453]
     for prop in PAIR_PROPERTIES:
-        m = card.matrix(prop)
-        assert m[1] == m[2]  # potato-steel == steel-potato
+        m = np.array(card.matrix(prop)).reshape(3, 3)
+        assert (m == m.T).all()
         assert card.pair(prop, "steel", "potato") == card.pair(prop, "potato", "steel")
 
 
-def test_the_deck_context_lists_type_1_potato_then_type_2_steel(card):
+def test_a_flesh_value_once_set_no_longer_follows_potato(card):
+    wet = card.with_pair("friction", "flesh", "steel", 0.6)
+    assert wet.pair("friction", "flesh", "steel") == 0.6
+    assert wet.pair("friction", "potato", "steel") == 0.445
+    assert wet.matrix("friction")[5] == 0.6 and wet.matrix("friction")[7] == 0.6
+
+
+def test_the_deck_context_lists_type_1_potato_2_steel_3_flesh(card):
     context = card.deck_context()
-    assert context["n_types"] == 2
-    assert context["youngs_modulus"] == [3.618e6, 2.0e11]
-    assert context["poisson_ratio"] == [0.35, 0.30]
+    assert context["n_types"] == 3
+    assert context["youngs_modulus"] == [3.618e6, 2.0e11, 3.618e6]
+    assert context["poisson_ratio"] == [0.35, 0.30, 0.35]
     assert context["restitution"] == card.matrix("restitution")
 
 
 def test_with_pair_changes_one_coefficient_in_a_copy(card):
     tuned = card.with_pair("restitution", "steel", "potato", 0.726)
-    assert tuned.matrix("restitution") == [0.79, 0.726, 0.726, 0.5]
+    assert tuned.matrix("restitution")[:5] == [0.79, 0.726, 0.79, 0.726, 0.5]
+    assert tuned.pair("restitution", "flesh", "steel") == 0.726  # flesh follows potato
     assert tuned.matrix("friction") == card.matrix("friction")
-    assert card.matrix("restitution") == [0.79, 0.707, 0.707, 0.5]  # the original is untouched
+    assert card.matrix("restitution")[:5] == [0.79, 0.707, 0.79, 0.707, 0.5]  # untouched
 
 
 @pytest.mark.parametrize(

@@ -7,6 +7,9 @@ recording comes in one of two grains:
 - ``"summary"``: one row per condition with ``<observable>_mean``, ``<observable>_sd`` and ``n``;
 - ``"replicate"``: one row per trial with the bare ``<observable>`` column (no ``_mean`` column).
 
+Columns listed in ``optional_columns`` of the test's ``[tests.<test>]`` table may have empty
+cells (a measurement made on a few rows only, e.g. water displacement on 10 of 100 tubers).
+
 Every problem found is a :class:`DatasetError` naming the file, the 1-based line in that file
 (comment and header lines counted, so the user can open the file there) and the column or key.
 """
@@ -25,6 +28,7 @@ import pandas as pd
 
 from potatodem import resources
 from potatodem.errors import DatasetError
+from potatodem.shapes.library import SUBTYPES
 
 try:
     import tomllib
@@ -97,6 +101,8 @@ class Recording:
     table: pd.DataFrame
     grain: str  # "replicate" | "summary"
     notes: list[str]
+    header_line: int | None = None  # 1-based line of the header in the file
+    row_lines: tuple[int, ...] = ()  # 1-based line in the file of each table row, in order
 
     def summary(self, conditions: list[str], observables: list[str]) -> pd.DataFrame:
         """Mean, sample sd (ddof=1) and n of each observable per condition.
@@ -170,12 +176,14 @@ def _parse_number(path: Path, cell: str, line: int, column: str) -> float:
     raise DatasetError(path, f"value {cell!r} is not a number", line, column)
 
 
-def read_recording(path: Path, test: str, template: bool = False) -> Recording:
+def read_recording(path: Path, test: str, template: bool = False, optional_columns=()) -> Recording:
     """Read and validate one CSV recording (see the module docstring for the rules).
 
     ``template`` allows empty value cells anywhere (a table awaiting measurements); otherwise
-    only ``_sd`` cells may be empty (spread unknown). Empty numeric cells become NaN.
+    only ``_sd`` cells and cells of ``optional_columns`` may be empty (spread unknown, or not
+    measured on that row). Empty numeric cells become NaN.
     """
+    optional_columns = frozenset(optional_columns)
     try:
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -227,7 +235,8 @@ def read_recording(path: Path, test: str, template: bool = False) -> Recording:
                 line_number,
             )
         for name, cell in zip(header, fields, strict=True):
-            columns[name].append(_parse_cell(path, name, cell, line_number, template))
+            may_be_empty = template or name in optional_columns
+            columns[name].append(_parse_cell(path, name, cell, line_number, may_be_empty))
 
     table = pd.DataFrame(
         {name: _column_array(name, values) for name, values in columns.items()}, columns=header
@@ -239,6 +248,8 @@ def read_recording(path: Path, test: str, template: bool = False) -> Recording:
         table=table,
         grain="summary" if has_mean else "replicate",
         notes=notes,
+        header_line=header_line,
+        row_lines=tuple(line_number for line_number, _ in rows),
     )
 
 
@@ -263,15 +274,16 @@ def _check_header(path: Path, header: list[str], line: int) -> None:
         raise DatasetError(path, "a summary recording needs an 'n' column (replicates)", line)
 
 
-def _parse_cell(path: Path, name: str, cell: str, line: int, template: bool) -> Any:
+def _parse_cell(path: Path, name: str, cell: str, line: int, may_be_empty: bool) -> Any:
     if _is_text_column(name):
         return cell
     if not cell:
-        if name.endswith(SD_SUFFIX) or template:
+        if name.endswith(SD_SUFFIX) or may_be_empty:
             return math.nan
         raise DatasetError(
             path,
-            "empty cell; only '_sd' cells may be empty (unknown spread), "
+            "empty cell; only '_sd' cells may be empty (unknown spread), cells of a column "
+            "listed in the test's optional_columns, "
             'or any value cell in a recording with status = "template"',
             line,
             name,
@@ -587,8 +599,13 @@ def _load_recordings(root: Path, config: dict, fail) -> dict[str, Recording]:
                 where + ("status",),
             )
         specimen = table.get("specimen")
-        if specimen is not None and (not isinstance(specimens, dict) or specimen not in specimens):
-            raise fail(f"tests.{test}.specimen {specimen!r} has no [specimens.*] table", where)
+        known = set(specimens) if isinstance(specimens, dict) else set()
+        if specimen is not None and specimen not in known | set(SUBTYPES):
+            raise fail(
+                f"tests.{test}.specimen {specimen!r} is neither a cut-tuber subtype "
+                f"({', '.join(SUBTYPES)}) nor a [specimens.*] table",
+                where,
+            )
         if "recording" not in table:
             continue
         relative = table["recording"]
@@ -600,5 +617,13 @@ def _load_recordings(root: Path, config: dict, fail) -> dict[str, Recording]:
             raise fail(f"tests.{test}.recording {relative!r} must lie inside the dataset", where)
         if not path.is_file():
             raise fail(f"tests.{test}.recording file not found: {path}", where)
-        recordings[test] = read_recording(path, test, template=status == TEMPLATE_STATUS)
+        optional = table.get("optional_columns", [])
+        if not isinstance(optional, list) or not all(isinstance(c, str) for c in optional):
+            raise fail(
+                f"tests.{test}.optional_columns must be a list of column names",
+                ("tests", test, "optional_columns"),
+            )
+        recordings[test] = read_recording(
+            path, test, template=status == TEMPLATE_STATUS, optional_columns=optional
+        )
     return recordings

@@ -44,3 +44,60 @@ def read_stl(text: str) -> meshio.Mesh:
         with warnings.catch_warnings():  # meshio's binary-size probe overflows on ASCII
             warnings.simplefilter("ignore", RuntimeWarning)
             return meshio.read(path, file_format="stl")
+
+
+def semicircular_guide(
+    centreline_radius_m: float,
+    inner_diameter_m: float,
+    n_along: int = 181,
+    n_around: int = 8,
+) -> meshio.Mesh:
+    """A tube bent along a vertical semicircle in the x–z plane, open at both ends.
+
+    The centreline is a half circle of ``centreline_radius_m`` about the y axis through
+    (0, 0, ``centreline_radius_m``): its lowest point is the origin and its ends point up
+    at x = ±``centreline_radius_m``. The cross-section is a regular ``n_around``-gon whose
+    *inscribed* circle has ``inner_diameter_m``, so every face lies exactly at the inner
+    radius, and one face is centred on the outermost line of the bend (where gravity and
+    the centripetal force press a sphere). Along the bend there are ``n_along`` segments,
+    ``2 n_along n_around`` triangles in all, each a half of a planar trapezoid; normals
+    point into the tube. With an odd ``n_along`` a segment (not a ring) sits at the bottom.
+    """
+    if n_along < 2 or n_around < 3:
+        raise ValueError("a guide needs at least 2 segments along and 3 around")
+    inner_radius = inner_diameter_m / 2.0
+    vertex_radius = inner_radius / np.cos(np.pi / n_around)
+    bend = np.linspace(-np.pi / 2.0, np.pi / 2.0, n_along + 1)
+    # vertex j sits half a face off the outermost line, so a face is centred on it
+    around = (np.arange(n_around) + 0.5) * 2.0 * np.pi / n_around
+    outward = np.stack([np.sin(bend), np.zeros_like(bend), -np.cos(bend)], axis=1)
+    centre = centreline_radius_m * outward + np.array([0.0, 0.0, centreline_radius_m])
+    side = np.array([0.0, 1.0, 0.0])
+    points = (
+        centre[:, None, :]
+        + vertex_radius
+        * (
+            np.cos(around)[None, :, None] * outward[:, None, :]
+            + np.sin(around)[None, :, None] * side[None, None, :]
+        )
+    ).reshape(-1, 3)
+
+    def index(k, j):
+        return k * n_around + j % n_around
+
+    triangles = []
+    for k in range(n_along):
+        for j in range(n_around):
+            a, b = index(k, j), index(k, j + 1)
+            c, d = index(k + 1, j + 1), index(k + 1, j)
+            triangles += [(a, c, b), (a, d, c)]
+    triangles = np.array(triangles)
+    # orient every triangle's normal towards the centreline (into the tube)
+    p = points[triangles]
+    normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    axis_point = centre[np.repeat(np.arange(n_along), 2 * n_around)]
+    midpoint = centre[np.repeat(np.arange(1, n_along + 1), 2 * n_around)]
+    inward = 0.5 * (axis_point + midpoint) - p.mean(axis=1)
+    flip = np.einsum("ij,ij->i", normal, inward) < 0
+    triangles[flip] = triangles[flip][:, ::-1]
+    return meshio.Mesh(points, [("triangle", triangles)])

@@ -1,6 +1,6 @@
 """Material card: elastic constants per atom type, contact coefficients per type pair.
 
-Atom types: 1 potato (skin), 2 steel. The card renders into every deck through the
+Atom types: 1 potato (skin), 2 steel, 3 potato flesh (cut-face spheres). The card renders into every deck through the
 ``partials/materials.j2`` partial and is written as a LIGGGHTS include file after a
 calibration.
 """
@@ -13,7 +13,10 @@ from dataclasses import dataclass, field, replace
 from potatodem.errors import PotatodemError
 from potatodem.presets import MAX_TIME_STEP_FRACTION, MIN_STEPS_PER_CONTACT
 
-ATOM_TYPES = ("potato", "steel")
+ATOM_TYPES = ("potato", "steel", "flesh")
+# Type 3 is the flesh of cut faces. Until a dataset gives flesh its own values (e.g. a
+# later calibration of moist cut-face contacts), every flesh entry follows potato's.
+FOLLOWS = {"flesh": "potato"}
 PAIR_PROPERTIES = ("restitution", "friction", "rolling_friction")
 # LIGGGHTS names of the pair properties
 LIGGGHTS_PAIR_NAMES = {
@@ -80,7 +83,12 @@ class MaterialCard:
     pairs: dict[str, dict[tuple[str, str], float]] = field(default_factory=dict)
 
     def pair(self, prop: str, a: str, b: str) -> float:
-        return self.pairs[prop][_pair_key(a, b)]
+        """The coefficient of pair (a, b); a flesh entry not set follows potato's."""
+        table = self.pairs[prop]
+        key = _pair_key(a, b)
+        if key in table:
+            return table[key]
+        return table[_pair_key(FOLLOWS.get(a, a), FOLLOWS.get(b, b))]
 
     def with_pair(self, prop: str, a: str, b: str, value: float) -> MaterialCard:
         """A copy with one pair coefficient changed (range-checked)."""
@@ -95,7 +103,7 @@ class MaterialCard:
         return [self.pair(prop, a, b) for a in ATOM_TYPES for b in ATOM_TYPES]
 
     def per_type(self, values: dict[str, float]) -> list[float]:
-        return [values[t] for t in ATOM_TYPES]
+        return [values.get(t, values.get(FOLLOWS.get(t, t))) for t in ATOM_TYPES]
 
     def deck_context(self) -> dict:
         """Values for ``partials/materials.j2``."""

@@ -106,3 +106,91 @@ def restitution_plot(result: dict, path: Path) -> None:
     bx.set_title("Confirmation and validation")
     bx.legend(fontsize=8, loc="upper left")
     _save(fig, path)
+
+
+def guide_plot(result: dict, path: Path) -> None:
+    """Pendulum (guide) calibration: H1(e) and H2(e) sweeps with their fits, the measured
+    bands and the three estimates; measured and simulated rises at every height."""
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+    sweep = result["sweep"]
+    points = sweep["points"]
+    lo, hi = sweep["fit_window"]
+    e = np.linspace(lo, hi, 200)
+    m = result["measured"]
+    cal = result["calibrated"]
+    estimates = (
+        ("h1_only", "e from H1 alone", "C3", cal["h1_only"]["interval_measured_sd"]),
+        ("h2_only", "e from H2 alone", "C4", cal["h2_only"]["interval_measured_sd"]),
+        ("joint", "joint e", "C2", cal["joint"]["interval_delta_chi2_1"]),
+    )
+    for ax, key, name, fit_key in (
+        (axes[0, 0], "target_rise", "H2 (target)", "target_rise"),
+        (axes[0, 1], "striker_rise", "H1 (striker)", "striker_rise"),
+    ):
+        fit = result["fits"][fit_key]
+        ax.plot(
+            [p["restitution"] for p in points],
+            [p[f"{key}_mm"] for p in points],
+            "o",
+            color="C0",
+            label="guide runs",
+        )
+        ax.plot(
+            e,
+            np.polynomial.polynomial.polyval(e, fit["coefficients_ascending"]),
+            "-",
+            color="C0",
+            label=f"quadratic fit, R² = {fit['r2']:.4f}",
+        )
+        mean, sd = m[f"{key}_mean_mm"], m[f"{key}_sd_mm"]
+        ax.axhspan(mean - sd, mean + sd, color="C1", alpha=0.25, label="measured ± sd")
+        ax.axhline(mean, color="C1")
+        for est_key, label, colour, interval in estimates:
+            value = cal[est_key]["value"]
+            ax.axvspan(*interval, color=colour, alpha=0.12)
+            ax.axvline(value, color=colour, ls="--", label=f"{label} = {value:.3f}")
+        ax.set_xlabel("tuber–tuber pair restitution e (LIGGGHTS)")
+        ax.set_ylabel(f"{name} rise at H0 = {m['release_height_mm']:g} mm (mm)")
+        ax.set_title(f"{name}: sweep ({result['preset']} preset)")
+        ax.legend(fontsize=7)
+
+    rows = sorted(result["validation"], key=lambda r: r["release_height_mm"])
+    x = np.arange(len(rows))
+    for ax, who, name in (
+        (axes[1, 0], "target", "H2 (target)"),
+        (axes[1, 1], "striker", "H1 (striker)"),
+    ):
+        ax.bar(
+            x - 0.2,
+            [r[f"measured_{who}_rise_mm"] for r in rows],
+            0.4,
+            yerr=[r[f"measured_{who}_sd_mm"] for r in rows],
+            capsize=4,
+            color="C1",
+            label="measured (mean ± sd)",
+        )
+        ax.bar(
+            x + 0.2,
+            [r[f"simulated_{who}_rise_mm"] for r in rows],
+            0.4,
+            color="C0",
+            label=f"guide, joint e = {cal['value']:.3f}",
+        )
+        for xi, r in zip(x, rows, strict=True):
+            ax.text(
+                xi + 0.2,
+                r[f"simulated_{who}_rise_mm"],
+                f"{100 * r[f'{who}_relative_error']:+.1f}%",
+                ha="center",
+                va="bottom",
+                fontsize=8,
+            )
+        ax.set_xticks(x, [f"{r['release_height_mm']:g} mm" for r in rows])
+        ax.set_xlabel("release height H0")
+        ax.set_ylabel(f"{name} rise (mm)")
+        ax.set_title(f"Validation: {name}")
+        ax.legend(fontsize=8, loc="upper left")
+    agree = "overlap" if result["consistency"]["overlap"] else "do not overlap"
+    fig.suptitle(f"Tuber–tuber restitution: the H1-only and H2-only estimates {agree}", fontsize=11)
+    fig.tight_layout()
+    _save(fig, path)

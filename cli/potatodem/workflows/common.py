@@ -2,58 +2,58 @@
 
 from __future__ import annotations
 
-import functools
-
-import numpy as np
-
 from potatodem import __version__, engine
+from potatodem.errors import PotatodemError
+from potatodem.intrinsic import intrinsic_overrides, measure_intrinsic
 from potatodem.materials import MaterialCard
 from potatodem.presets import Preset
-from potatodem.shapes import Clump, fill_with_spheres, single_cut_normal
+from potatodem.shapes import Clump
+from potatodem.shapes.build import build_clump
+from potatodem.shapes.build import report as clump_report
+from potatodem.shapes.library import SUBTYPES, PieceSize
 
-SHAPE_BUILDERS = {"single_cut_normal": single_cut_normal}
+def specimen_size(dataset, specimen: str) -> tuple[PieceSize, str]:
+    """Mean dimensions of a subtype: from the specimens table when the dataset has one,
+    else from its ``[specimens.<name>]`` table. Returns the size and where it came from."""
+    if "specimens" in dataset.recordings:
+        overrides = intrinsic_overrides(measure_intrinsic(dataset))
+        key = f"specimens.{specimen}"
+        if f"{key}.length_mm" in overrides:
+            dims = [overrides[f"{key}.{k}"] for k in ("length_mm", "width_mm", "thickness_mm")]
+            source = f"mean of the specimens table ({dataset.recording('specimens').path.name})"
+            return PieceSize(*(float(d) / 1000.0 for d in dims)), source
+    dims = [float(dataset.get(f"specimens.{specimen}.{k}"))
+            for k in ("length_mm", "width_mm", "thickness_mm")]
+    return PieceSize(*(d / 1000.0 for d in dims)), f"dataset.toml [specimens.{specimen}]"
 
 
-@functools.lru_cache(maxsize=16)
-def _clump(kind: str, dims_m: tuple[float, float, float], n_spheres: int, grid: int) -> Clump:
-    return fill_with_spheres(SHAPE_BUILDERS[kind](*dims_m), n_spheres, grid_points=grid)
+def _size_assumed(dataset, specimen: str, source: str) -> bool:
+    if source.startswith("mean of the specimens table"):
+        return dataset.is_assumed("tests.specimens.recording")
+    return any(dataset.is_assumed(f"specimens.{specimen}.{k}")
+               for k in ("length_mm", "width_mm", "thickness_mm"))
 
 
 def clump_for_specimen(dataset, specimen: str, preset: Preset) -> tuple[Clump, dict]:
-    """The clump of a dataset specimen at the preset's resolution, and what it is."""
-    from potatodem.errors import PotatodemError
-
-    if specimen not in SHAPE_BUILDERS:
+    """The library clump of a subtype at the preset's resolution, and what it is."""
+    if specimen not in SUBTYPES:
         raise PotatodemError(
-            f"no clump builder for specimen '{specimen}' (known: {', '.join(SHAPE_BUILDERS)})"
+            f"'{specimen}' is not a cut-tuber subtype (known: {', '.join(SUBTYPES)})"
         )
-    dims_mm = tuple(
-        float(dataset.get(f"specimens.{specimen}.{k}"))
-        for k in ("length_mm", "width_mm", "thickness_mm")
-    )
-    clump = _clump(
-        specimen, tuple(d / 1000.0 for d in dims_mm), preset.clump_spheres, preset.clump_grid_points
-    )
-    props = clump.mass_properties(float(dataset.get("material.potato.density_kg_m3")))
-    solid, union = props["solid"], props["clump"]
-    inertia_error = np.diag(union["inertia_kg_m2"]) / np.diag(solid["inertia_kg_m2"]) - 1.0
+    size, source = specimen_size(dataset, specimen)
+    clump = build_clump(specimen, size, preset.clump_spheres, grid_points=preset.clump_grid_points)
+    density = float(dataset.get("material.potato.density_kg_m3"))
+    accuracy = clump_report(specimen, clump, density)
+    props = clump.mass_properties(density)
     info = {
         "specimen": specimen,
-        "dimensions_mm": dict(zip(("length", "width", "thickness"), dims_mm, strict=True)),
-        "dimensions_assumed": any(
-            dataset.is_assumed(f"specimens.{specimen}.{k}")
-            for k in ("length_mm", "width_mm", "thickness_mm")
-        ),
-        "n_spheres": clump.n_spheres,
-        "n_cut_face_spheres": clump.faces.count("cut"),
-        "min_radius_mm": clump.min_radius_m * 1000,
-        "max_radius_mm": float(clump.radii_m.max()) * 1000,
-        "volume_solid_mm3": solid["volume_m3"] * 1e9,
-        "volume_clump_mm3": union["volume_m3"] * 1e9,
-        "volume_error": union["volume_m3"] / solid["volume_m3"] - 1.0,
-        "mass_clump_g": union["mass_kg"] * 1000,
-        "inertia_error_principal_diag": inertia_error.tolist(),
-        "com_clump_frame_mm": (union["com_m"] * 1000).tolist(),
+        "dimensions_mm": {"length": size.length_m * 1000, "width": size.width_m * 1000,
+                          "thickness": size.thickness_m * 1000},
+        "dimensions_source": source,
+        "dimensions_assumed": _size_assumed(dataset, specimen, source),
+        **accuracy.to_dict(),
+        "mass_clump_g": props["clump"]["mass_kg"] * 1000,
+        "com_clump_frame_mm": (props["clump"]["com_m"] * 1000).tolist(),
     }
     return clump, info
 
@@ -65,10 +65,11 @@ def material_card_text(
     lines = [
         f"# {title}",
         f"# written by potatodem {__version__} for {engine.version()}",
-        "# atom types: 1 potato, 2 steel; matrices are row-major over (potato, steel)",
+        "# atom types: 1 potato skin, 2 steel, 3 potato flesh (cut faces); matrices are "
+             "row-major over (potato, steel, flesh)",
     ]
     for name, value, how in calibrated:
         lines.append(f"# calibrated: {name} = {value:.4f} ({how})")
     lines.append("# other values: the dataset's [contact] table (see its assumptions)")
-    body = engine.render("partials/materials.j2", {"n_types": 2, **card.deck_context()})
+    body = engine.render("partials/materials.j2", card.deck_context())
     return "\n".join(lines) + "\n" + body
