@@ -90,6 +90,65 @@ def check_command(dataset):
             click.echo(f"    {key}: {why}")
 
 
+def _dataset_option(f):
+    return click.option("--dataset", "dataset_name", default="dutch15", show_default=True,
+                        help="Bundled dataset name or dataset directory.")(f)
+
+
+def _out_option(f):
+    return click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+                        default=None,
+                        help="Results folder [default: potatodem-results/<dataset>].")(f)
+
+
+def _preset_option(f):
+    return click.option("--preset", type=click.Choice(list(PRESETS)), default="quick",
+                        show_default=True,
+                        help="Fidelity: clump resolution, sweep size, output rate.")(f)
+
+
+@main.command("measure")
+@click.argument("dataset", default="dutch15")
+@_out_option
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
+def measure_command(dataset, out, as_json):
+    """Intrinsic properties from DATASET's specimens table: classes, sizes, shape index,
+    density (water displacement) and moisture (wet basis)."""
+    from potatodem.datasets import load_dataset
+    from potatodem.intrinsic import measure_intrinsic, summary, write_intrinsic
+
+    ds = load_dataset(dataset)
+    result = measure_intrinsic(ds)
+    write_intrinsic(result, _results_dir(out, ds.name) / "intrinsic")
+    click.echo(json.dumps(result, indent=2, sort_keys=True, default=str) if as_json
+               else summary(result))
+
+
+@main.group("shapes")
+def shapes():
+    """The cut-tuber clump library: eight subtypes by number of cut faces."""
+
+
+@shapes.command("build")
+@_dataset_option
+@_preset_option
+@click.option("--spheres", type=click.IntRange(2, 500), default=None,
+              help="Spheres per clump [default: from the preset].")
+@_out_option
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
+def shapes_build(dataset_name, preset, spheres, out, as_json):
+    """Build the eight clumps at the dataset's mean sizes; write clump files and errors."""
+    from potatodem.datasets import load_dataset
+    from potatodem.presets import get_preset
+    from potatodem.workflows.shapes import build_library, summary
+
+    ds = load_dataset(dataset_name)
+    result = build_library(ds, get_preset(preset), _results_dir(out, ds.name) / "shapes",
+                           n_spheres=spheres)
+    result.pop("_clumps")
+    click.echo(json.dumps(result, indent=2, sort_keys=True) if as_json else summary(result))
+
+
 @main.group("calibrate")
 def calibrate():
     """Calibrate contact parameters against a dataset's recordings."""

@@ -20,6 +20,7 @@ class Preset:
     sweep_points: int  # points of a one-parameter sweep
     time_step_fraction: float  # of the Rayleigh time step
     output_interval_s: float  # sampling of body trajectories
+    replicates: int  # repeats of a stochastic virtual test (seeds, orientations) per condition
 
 
 PRESETS = {
@@ -31,6 +32,7 @@ PRESETS = {
         sweep_points=3,
         time_step_fraction=0.20,
         output_interval_s=0.002,
+        replicates=2,
     ),
     "quick": Preset(
         name="quick",
@@ -40,6 +42,7 @@ PRESETS = {
         sweep_points=5,
         time_step_fraction=0.20,
         output_interval_s=0.001,
+        replicates=3,
     ),
     "paper": Preset(
         name="paper",
@@ -49,6 +52,7 @@ PRESETS = {
         sweep_points=7,
         time_step_fraction=0.20,
         output_interval_s=0.0005,
+        replicates=5,
     ),
 }
 

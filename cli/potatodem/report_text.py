@@ -7,10 +7,20 @@ from rich.table import Table
 
 
 def _render(*items) -> str:
-    console = Console(width=100, record=True, file=open("/dev/null", "w"))  # noqa: SIM115
+    console = Console(width=130, record=True, file=open("/dev/null", "w"))  # noqa: SIM115
     for item in items:
         console.print(item)
     return console.export_text()
+
+
+def render_table(labels: list[str], rows: list[list[str]], title: str | None = None) -> str:
+    """A plain rich table as text."""
+    table = Table(title=title, title_justify="left")
+    for label in labels:
+        table.add_column(label, justify="right")
+    for row in rows:
+        table.add_row(*row)
+    return _render(table)
 
 
 def restitution_summary(result: dict) -> str:

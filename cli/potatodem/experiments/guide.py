@@ -104,7 +104,7 @@ class GuideGeometry:
     @property
     def contact_angle_rad(self) -> float:
         """Angle up the guide of the striker touching the target at the bottom."""
-        return 2.0 * math.asin(self.sphere_radius_m / self.path_radius_m)
+        return 2.0 * math.asin(self.sphere_radius_m / self.resting_radius_m(0.0))
 
     @classmethod
     def of(

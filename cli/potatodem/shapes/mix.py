@@ -1,0 +1,152 @@
+"""The clump mix of a dataset: subtype proportions and size spread, as LIGGGHTS templates.
+
+Each subtype's clump is built at its mean measured size; the measured spread of that
+subtype's size becomes three size classes scaled by ``1 - k cv``, ``1`` and ``1 + k cv``
+(equal numbers; ``k = sqrt(3/2)`` makes the classes' variance equal the measured one),
+where ``cv`` is the coefficient of variation of the linear size, taken as one third of
+the mass's (mass ~ size^3). LIGGGHTS's ``particledistribution/discrete`` wants mass
+fractions, so number proportions are converted with each class's mass.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from potatodem.presets import Preset
+from potatodem.shapes.build import build_clump, encode_radii
+from potatodem.shapes.clump import Clump
+from potatodem.shapes.library import SUBTYPES, PieceSize
+
+SIZE_CLASS_SPREAD = math.sqrt(1.5)
+# LIGGGHTS wants a distinct prime above 10000 as the seed of every template
+TEMPLATE_SEEDS = (15485863, 15485867, 32452843, 32452867, 49979687, 49979693, 67867967,
+                  67867979, 86028121, 86028157, 104395301, 104395303, 122949823, 122949829,
+                  141650939, 141650963, 160481183, 160481219, 179424673, 179424691,
+                  198491317, 198491329, 217645177, 217645199, 236887691, 236887699)
+
+
+@dataclass(frozen=True)
+class MixEntry:
+    """One template of the mix: a subtype's clump at one size class."""
+
+    subtype: str
+    scale: float
+    number_fraction: float
+    clump: Clump  # already scaled
+
+    @property
+    def file_name(self) -> str:
+        return f"clump_{self.subtype}_{round(self.scale * 1000):04d}.txt"
+
+    def volume_m3(self) -> float:
+        return float(self.clump.mass_properties(1.0, n=100_000)["clump"]["volume_m3"])
+
+
+@dataclass(frozen=True)
+class ClumpMix:
+    entries: tuple[MixEntry, ...]
+    density_kg_m3: float
+
+    def mass_fractions(self) -> list[float]:
+        masses = np.array([e.number_fraction * e.volume_m3() for e in self.entries])
+        return (masses / masses.sum()).tolist()
+
+    def proportions_by_subtype(self) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for e in self.entries:
+            out[e.subtype] = out.get(e.subtype, 0.0) + e.number_fraction
+        return out
+
+    def template_files(self) -> dict[str, str]:
+        return {e.file_name: "\n".join(e.clump.to_template_lines()) + "\n"
+                for e in self.entries}
+
+    def min_radius_m(self) -> float:
+        return min(e.clump.min_radius_m for e in self.entries)
+
+    def max_bounding_radius_m(self) -> float:
+        return max(float(np.max(np.linalg.norm(e.clump.centres_m, axis=1) + e.clump.radii_m))
+                   for e in self.entries)
+
+    def deck_context(self, mc_tries: int, distribution_seed: int = 1000003) -> dict:
+        """Values for ``partials/clump_mix.j2``."""
+        if len(self.entries) > len(TEMPLATE_SEEDS):
+            raise ValueError("more templates than seeds")
+        templates = [
+            {"fix_id": f"tpl{i + 1}", "seed": TEMPLATE_SEEDS[i], "n_spheres": e.clump.n_spheres,
+             "file": e.file_name, "type": i + 1}
+            for i, e in enumerate(self.entries)
+        ]
+        distribution: list = []
+        for t, w in zip(templates, self.mass_fractions(), strict=True):
+            distribution += [t["fix_id"], w]
+        return {"templates": templates, "distribution": distribution,
+                "n_templates": len(templates), "density_kg_m3": self.density_kg_m3,
+                "mc_tries": mc_tries, "seed_mix": distribution_seed}
+
+
+def scaled(clump: Clump, factor: float) -> Clump:
+    """The clump scaled about its frame origin, radii re-marked for the cut faces."""
+    from dataclasses import replace as _replace
+
+    from potatodem.shapes.solid import CutSolid
+
+    solid = CutSolid(tuple(a * factor for a in clump.solid.semi_axes_m),
+                     tuple(_replace(c, offset_m=c.offset_m * factor) for c in clump.solid.cuts))
+    return Clump(clump.centres_m * factor, encode_radii(clump.radii_m * factor, clump.faces),
+                 clump.faces, solid)
+
+
+def build_mix(
+    proportions: dict[str, float],
+    sizes: dict[str, PieceSize],
+    size_cv: dict[str, float],
+    preset: Preset,
+    density_kg_m3: float,
+    size_classes: int = 3,
+) -> ClumpMix:
+    """Clumps for every subtype with a non-zero proportion, in ``size_classes`` sizes."""
+    total = sum(proportions.values())
+    entries = []
+    for subtype in SUBTYPES:
+        share = proportions.get(subtype, 0.0) / total
+        if share <= 0:
+            continue
+        base = build_clump(subtype, sizes[subtype], preset.clump_spheres,
+                           grid_points=preset.clump_grid_points)
+        cv = size_cv.get(subtype, 0.0)
+        offsets = [0.0] if size_classes == 1 or cv <= 0 else np.linspace(-1, 1, size_classes)
+        for offset in offsets:
+            factor = 1.0 + float(offset) * SIZE_CLASS_SPREAD * cv
+            entries.append(MixEntry(subtype, factor, share / len(offsets), scaled(base, factor)))
+    return ClumpMix(tuple(entries), density_kg_m3)
+
+
+def mix_from_dataset(dataset, preset: Preset, size_classes: int = 3) -> ClumpMix:
+    """The dataset's mix: subtype proportions and sizes from its specimens table.
+
+    Without a specimens table, the study's class split (``specimen_classes``) is spread
+    evenly over each class's subtypes at the sizes of the dataset's ``[specimens.*]``.
+    """
+    from potatodem.intrinsic import measure_intrinsic
+    from potatodem.workflows.common import specimen_size
+
+    density = float(dataset.get("material.potato.density_kg_m3"))
+    if "specimens" in dataset.recordings:
+        table = measure_intrinsic(dataset)["subtypes"]
+        proportions = {row["specimen"]: row["proportion"] for row in table}
+        size_cv = {row["specimen"]: row["mass_g"]["sd"] / row["mass_g"]["mean"] / 3.0
+                   if row["mass_g"]["n"] > 1 else 0.0 for row in table}
+    else:
+        counts = dataset.recording("specimen_classes").table
+        proportions = {}
+        for _, row in counts.iterrows():
+            names = [n for n, (faces, _) in SUBTYPES.items() if faces == int(row["cut_faces"])]
+            for name in names:
+                proportions[name] = float(row["count"]) / len(names)
+        size_cv = {}
+    sizes = {name: specimen_size(dataset, name)[0] for name in proportions}
+    return build_mix(proportions, sizes, size_cv, preset, density, size_classes)
