@@ -11,6 +11,9 @@ import pytest
 from potatodem.materials import MaterialCard
 
 TESTS_DIR = Path(__file__).resolve().parent
+# Built clumps are cached by content hash: one cache for the whole test session (and its
+# subprocesses) keeps each clump built once per checkout, never shared with the user's.
+os.environ.setdefault("POTATODEM_CACHE", str(TESTS_DIR.parent / ".pytest_cache" / "potatodem"))
 # test modules share small builders through tests/helpers.py
 if str(TESTS_DIR) not in sys.path:
     sys.path.insert(0, str(TESTS_DIR))

@@ -212,3 +212,39 @@ def test_a_campaign_killed_midway_redoes_only_unfinished_runs(tmp_path):
         *args[:-4], "--runs", str(tmp_path / "runs2"), "--out", str(tmp_path / "out2")
     )
     assert json.loads(fresh.stdout)["calibrated"]["value"] == result["calibrated"]["value"]
+
+
+def test_measure_prints_the_intrinsic_table_of_the_bundled_dataset(tmp_path):
+    proc = potatodem("measure", "dutch15", "--out", str(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    assert "1200.0" in proc.stdout and "83.83" in proc.stdout
+    assert (tmp_path / "intrinsic" / "intrinsic.toml").is_file()
+
+
+def test_a_negative_specimen_size_is_one_line_naming_the_cell(tmp_path):
+    data = copy_dataset(tmp_path)
+    csv = data / "recordings" / "specimens.csv"
+    lines = csv.read_text().splitlines()
+    row = next(i for i, line in enumerate(lines) if line and not line.startswith("#")
+               and not line.startswith("specimen_id"))
+    cells = lines[row].split(",")
+    header = next(line for line in lines if line.startswith("specimen_id")).split(",")
+    cells[header.index("width_mm")] = "-" + cells[header.index("width_mm")]
+    lines[row] = ",".join(cells)
+    csv.write_text("\n".join(lines) + "\n")
+    proc = potatodem("measure", str(data), "--out", str(tmp_path / "out"))
+    assert_one_line_error(proc, "specimens.csv", f"line {row + 1}", "width_mm")
+
+
+def test_shapes_build_writes_eight_clump_files_meeting_the_error_goal(tmp_path):
+    proc = potatodem("shapes", "build", "--preset", "quick", "--json", "--out", str(tmp_path),
+                     timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert len(result["clumps"]) == 8
+    for row in result["clumps"]:
+        assert row["meets_2_percent"], row
+        text = Path(row["file"]).read_text().splitlines()
+        data = [line.split() for line in text if not line.startswith("#")]
+        assert len(data) == row["n_spheres"]
+        assert sum(cells[4] == "3" for cells in data) == row["n_cut_face_spheres"] > 0

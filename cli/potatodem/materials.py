@@ -1,8 +1,8 @@
 """Material card: elastic constants per atom type, contact coefficients per type pair.
 
-Atom types: 1 potato (skin), 2 steel, 3 potato flesh (cut-face spheres). The card renders into every deck through the
-``partials/materials.j2`` partial and is written as a LIGGGHTS include file after a
-calibration.
+Atom types: 1 potato (skin), 2 steel, 3 potato flesh (cut-face spheres). The card renders
+into every deck through the ``partials/materials.j2`` partial and is written as a LIGGGHTS
+include file after a calibration.
 """
 
 from __future__ import annotations
