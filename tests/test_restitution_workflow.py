@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from potatodem.errors import PotatodemError
 from potatodem.workflows.restitution import SweepPoint, bracket_sweep
 

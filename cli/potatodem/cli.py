@@ -91,20 +91,32 @@ def check_command(dataset):
 
 
 def _dataset_option(f):
-    return click.option("--dataset", "dataset_name", default="dutch15", show_default=True,
-                        help="Bundled dataset name or dataset directory.")(f)
+    return click.option(
+        "--dataset",
+        "dataset_name",
+        default="dutch15",
+        show_default=True,
+        help="Bundled dataset name or dataset directory.",
+    )(f)
 
 
 def _out_option(f):
-    return click.option("--out", type=click.Path(file_okay=False, path_type=Path),
-                        default=None,
-                        help="Results folder [default: potatodem-results/<dataset>].")(f)
+    return click.option(
+        "--out",
+        type=click.Path(file_okay=False, path_type=Path),
+        default=None,
+        help="Results folder [default: potatodem-results/<dataset>].",
+    )(f)
 
 
 def _preset_option(f):
-    return click.option("--preset", type=click.Choice(list(PRESETS)), default="quick",
-                        show_default=True,
-                        help="Fidelity: clump resolution, sweep size, output rate.")(f)
+    return click.option(
+        "--preset",
+        type=click.Choice(list(PRESETS)),
+        default="quick",
+        show_default=True,
+        help="Fidelity: clump resolution, sweep size, output rate.",
+    )(f)
 
 
 @main.command("measure")
@@ -120,8 +132,9 @@ def measure_command(dataset, out, as_json):
     ds = load_dataset(dataset)
     result = measure_intrinsic(ds)
     write_intrinsic(result, _results_dir(out, ds.name) / "intrinsic")
-    click.echo(json.dumps(result, indent=2, sort_keys=True, default=str) if as_json
-               else summary(result))
+    click.echo(
+        json.dumps(result, indent=2, sort_keys=True, default=str) if as_json else summary(result)
+    )
 
 
 @main.group("shapes")
@@ -132,8 +145,12 @@ def shapes():
 @shapes.command("build")
 @_dataset_option
 @_preset_option
-@click.option("--spheres", type=click.IntRange(2, 500), default=None,
-              help="Spheres per clump [default: from the preset].")
+@click.option(
+    "--spheres",
+    type=click.IntRange(2, 500),
+    default=None,
+    help="Spheres per clump [default: from the preset].",
+)
 @_out_option
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
 def shapes_build(dataset_name, preset, spheres, out, as_json):
@@ -143,8 +160,9 @@ def shapes_build(dataset_name, preset, spheres, out, as_json):
     from potatodem.workflows.shapes import build_library, summary
 
     ds = load_dataset(dataset_name)
-    result = build_library(ds, get_preset(preset), _results_dir(out, ds.name) / "shapes",
-                           n_spheres=spheres)
+    result = build_library(
+        ds, get_preset(preset), _results_dir(out, ds.name) / "shapes", n_spheres=spheres
+    )
     result.pop("_clumps")
     click.echo(json.dumps(result, indent=2, sort_keys=True) if as_json else summary(result))
 
@@ -157,10 +175,11 @@ def calibrate():
 @calibrate.command("restitution")
 @click.option(
     "--pair",
-    type=click.Choice(["tuber-steel"]),
+    type=click.Choice(["tuber-steel", "tuber-tuber"]),
     default="tuber-steel",
     show_default=True,
-    help="Contact pair to calibrate (drop test for tuber-steel).",
+    help="Contact pair: tuber-steel from the drop test, tuber-tuber from the pendulum "
+    "(two spheres in a semicircular guide).",
 )
 @click.option(
     "--dataset",
@@ -182,8 +201,8 @@ def calibrate():
     type=(float, float),
     default=None,
     metavar="LOW HIGH",
-    help="Swept restitution range [default: the dataset's, "
-    "the study's 0.684-0.726]; widened automatically if it misses the measurement.",
+    help="Swept restitution range [default: the dataset's: 0.684-0.726 for the drop, "
+    "0.74-0.83 for the guide]; widened automatically if it misses the measurement.",
 )
 @click.option(
     "--points",
@@ -196,7 +215,8 @@ def calibrate():
     "height_mm",
     type=click.FloatRange(min=1.0),
     default=None,
-    help="Calibration release height in mm [default: the dataset's, 350].",
+    help="Calibration release height in mm [default: the dataset's: 350 for the drop, "
+    "100 for the guide].",
 )
 @click.option(
     "--out",
@@ -225,12 +245,17 @@ def calibrate_restitution(
     from potatodem.campaign import RunStore, default_workers
     from potatodem.datasets import load_dataset
     from potatodem.presets import get_preset
-    from potatodem.workflows.restitution import calibrate_tuber_steel
 
     dataset = load_dataset(dataset_name)
     out_dir = _results_dir(out, dataset.name) / f"restitution-{pair}"
     report = _quiet if quiet else _stderr
-    result = calibrate_tuber_steel(
+    if pair == "tuber-steel":
+        from potatodem.report_text import restitution_summary as summary
+        from potatodem.workflows.restitution import calibrate_tuber_steel as calibrate
+    else:
+        from potatodem.workflows.guide import calibrate_tuber_tuber as calibrate
+        from potatodem.workflows.guide import summary
+    result = calibrate(
         dataset,
         get_preset(preset),
         RunStore(_runs_dir(runs)),
@@ -241,12 +266,73 @@ def calibrate_restitution(
         workers=workers or default_workers(),
         report=report,
     )
-    if as_json:
-        click.echo(json.dumps(result, indent=2, sort_keys=True))
-    else:
-        from potatodem.report_text import restitution_summary
+    click.echo(json.dumps(result, indent=2, sort_keys=True) if as_json else summary(result))
 
-        click.echo(restitution_summary(result))
+
+@calibrate.command("friction")
+@click.option(
+    "--mode",
+    type=click.Choice(["sliding", "rolling"]),
+    default="sliding",
+    show_default=True,
+    help="Static (sliding) or rolling friction against steel.",
+)
+@_dataset_option
+@_preset_option
+@click.option(
+    "--range",
+    "sweep_range",
+    type=(float, float),
+    default=None,
+    metavar="LOW HIGH",
+    help="Swept coefficient range [default: the dataset's]; widened automatically "
+    "if it misses the measured angle.",
+)
+@click.option(
+    "--points",
+    type=click.IntRange(3, 50),
+    default=None,
+    help="Sweep points [default: from the preset].",
+)
+@_out_option
+@click.option(
+    "--runs",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Run store [default: $POTATODEM_RUNS or potatodem-results/runs].",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(1, 256),
+    default=None,
+    help="LIGGGHTS processes at a time [default: number of cores].",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
+@click.option("--quiet", is_flag=True, help="No progress lines.")
+def calibrate_friction_command(
+    mode, dataset_name, preset, sweep_range, points, out, runs, workers, as_json, quiet
+):
+    """Calibrate tuber-steel friction from the tilting plane: onset angle vs coefficient."""
+    from potatodem.campaign import RunStore, default_workers
+    from potatodem.datasets import load_dataset
+    from potatodem.presets import get_preset
+    from potatodem.workflows.friction import calibrate_friction, summary
+
+    dataset = load_dataset(dataset_name)
+    results = _results_dir(out, dataset.name)
+    result = calibrate_friction(
+        dataset,
+        mode,
+        get_preset(preset),
+        RunStore(_runs_dir(runs)),
+        results / f"friction-{mode}",
+        results_dir=results,
+        sweep_range=sweep_range,
+        n_points=points,
+        workers=workers or default_workers(),
+        report=_quiet if quiet else _stderr,
+    )
+    click.echo(json.dumps(result, indent=2, sort_keys=True) if as_json else summary(result))
 
 
 if __name__ == "__main__":  # pragma: no cover

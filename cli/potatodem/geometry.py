@@ -101,3 +101,21 @@ def semicircular_guide(
     flip = np.einsum("ij,ij->i", normal, inward) < 0
     triangles[flip] = triangles[flip][:, ::-1]
     return meshio.Mesh(points, [("triangle", triangles)])
+
+
+def box_walls(size_x_m: float, size_y_m: float, height_m: float, z_m: float = 0.0) -> meshio.Mesh:
+    """Four vertical walls around a ``size_x_m`` x ``size_y_m`` rectangle centred on the z
+    axis, from ``z_m`` up to ``z_m + height_m``; open at top and bottom (eight triangles,
+    normals pointing inward). With :func:`plate` of the same size it is an open box."""
+    if min(size_x_m, size_y_m, height_m) <= 0:
+        raise ValueError("walls need a positive footprint and height")
+    hx, hy = size_x_m / 2.0, size_y_m / 2.0
+    z0, z1 = z_m, z_m + height_m
+    corners = [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)]  # anticlockwise seen from above
+    points = np.array([(x, y, z) for z in (z0, z1) for x, y in corners])
+    triangles = []
+    for k in range(4):
+        a, b = k, (k + 1) % 4  # bottom corners of wall k; the top ones are +4
+        # anticlockwise corners and this winding give normals toward the z axis
+        triangles += [(a, b + 4, b), (a, a + 4, b + 4)]
+    return meshio.Mesh(points, [("triangle", np.array(triangles))])

@@ -194,3 +194,119 @@ def guide_plot(result: dict, path: Path) -> None:
     fig.suptitle(f"Tuber–tuber restitution: the H1-only and H2-only estimates {agree}", fontsize=11)
     fig.tight_layout()
     _save(fig, path)
+
+
+def friction_plot(result: dict, path: Path) -> None:
+    """Inclined plane: onset angle vs coefficient (left) and one replicate's trace (right)."""
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.4))
+    friction_onset_panel(ax, result)
+    friction_trace_panel(bx, result)
+    _save(fig, path)
+
+
+def friction_onset_panel(ax, result: dict) -> None:
+    """Replicate onsets and their mean ± sd per coefficient, the tan-linear fit, the plain
+    tan(alpha) line, the measured angle with the replicate-sd band, the calibrated value."""
+    sweep = result["sweep"]
+    cal = result["calibrated"]
+    m = result["measured"]
+    sym = cal["symbol"]
+    used = {p["coefficient"] for p in sweep["points"]}
+    for p in sweep["all_points"]:
+        colour = "C0" if p["coefficient"] in used else "0.65"
+        ax.plot(
+            [p["coefficient"]] * len(p["onset_angles_deg"]),
+            p["onset_angles_deg"],
+            ".",
+            color=colour,
+            alpha=0.6,
+        )
+        ax.errorbar(
+            p["coefficient"],
+            p["onset_angle_mean_deg"],
+            yerr=np.nan_to_num(p["onset_angle_sd_deg"]),
+            fmt="o",
+            color=colour,
+            capsize=3,
+        )
+    lo, hi = sweep["fit_window"]
+    grid = np.linspace(lo, hi, 200)
+    tan_fit = np.polynomial.polynomial.polyval(grid, result["fit"]["coefficients_ascending"])
+    ax.plot(
+        grid,
+        np.degrees(np.arctan(tan_fit)),
+        "-",
+        color="C0",
+        label=f"fit tan(onset) = a + b·{sym}, R² = {result['fit']['r2']:.4f}",
+    )
+    ax.plot(grid, np.degrees(np.arctan(grid)), "--", color="0.4", label=f"plain tan(onset) = {sym}")
+    conf = result["confirmation"]
+    band = conf["tolerance_deg"]
+    what = (
+        "replicate sd"
+        if conf["replicate_sd_deg"] >= conf["angle_resolution_deg"]
+        else "reading resolution"
+    )
+    ax.axhspan(
+        m["angle_deg"] - band,
+        m["angle_deg"] + band,
+        color="C1",
+        alpha=0.2,
+        label=f"measured ± {band:.2f}° ({what}; no measured sd)",
+    )
+    ax.axhline(m["angle_deg"], color="C1", label=f"measured atan({m['coefficient']:g})")
+    if cal["interval_replicate_sd"]:
+        ax.axvspan(*cal["interval_replicate_sd"], color="C2", alpha=0.15)
+    ax.axvline(cal["value"], color="C2", label=f"calibrated {sym} = {cal['value']:.4f}")
+    ax.errorbar(
+        conf["coefficient"],
+        conf["onset_angle_mean_deg"],
+        yerr=np.nan_to_num(conf["onset_angle_sd_deg"]),
+        fmt="s",
+        color="C3",
+        capsize=3,
+        label="confirmation",
+    )
+    ax.set_xlabel(f"tuber–steel {sym} (LIGGGHTS)")
+    ax.set_ylabel("plane angle at onset (°)")
+    ax.set_title(f"Inclined plane, {result['mode']} ({result['preset']} preset)")
+    ax.legend(fontsize=7)
+
+
+def friction_trace_panel(ax, result: dict) -> None:
+    """Plane angle and in-plane displacement of the centre of mass against time, one run."""
+    trace = result["trace"]
+    t = np.asarray(trace["time_s"])
+    ax.plot(t, trace["angle_deg"], color="C0", label="plane angle")
+    ax.set_xlabel("time since the tilt started (s)")
+    ax.set_ylabel("plane angle (°)", color="C0")
+    ax.axvline(trace["onset_time_s"], color="C3", ls=":", label="onset")
+    ax.axhline(trace["onset_angle_deg"], color="C3", ls=":")
+    twin = ax.twinx()
+    twin.plot(t, trace["moved_mm"], color="C1", label="moved along the plate")
+    twin.plot(t, trace["downhill_mm"], color="C1", ls="--", label="downhill")
+    twin.axhline(trace["onset_distance_mm"], color="C1", ls=":", lw=0.8)
+    twin.set_ylabel("centre-of-mass displacement (mm)", color="C1")
+    if max(trace["rotation_deg"]) > 0:
+        rot = ax.twinx()
+        rot.spines["right"].set_position(("axes", 1.12))
+        rot.plot(t, trace["rotation_deg"], color="C2", lw=0.8, label="rotation")
+        rot.set_ylabel("rotation since settled (°)", color="C2")
+    ax.set_title(
+        f"Replicate {trace['replicate']} at {result['calibrated']['symbol']} = "
+        f"{trace['coefficient']:.4f}: onset {trace['onset_angle_deg']:.2f}°"
+    )
+    lines = ax.get_legend_handles_labels()
+    more = twin.get_legend_handles_labels()
+    ax.legend(lines[0] + more[0], lines[1] + more[1], fontsize=7, loc="upper left")
+    # the onset happens in the last tenths of a degree: zoom on displacement vs angle there
+    angle = np.asarray(trace["angle_deg"])
+    near = angle >= trace["onset_angle_deg"] - 1.0
+    if near.sum() > 2:
+        inset = ax.inset_axes([0.42, 0.12, 0.3, 0.32])
+        inset.plot(angle[near], np.asarray(trace["moved_mm"])[near], color="C1")
+        inset.axhline(trace["onset_distance_mm"], color="C1", ls=":", lw=0.8)
+        inset.axvline(trace["onset_angle_deg"], color="C3", ls=":")
+        inset.set_xlabel("plane angle (°)", fontsize=6)
+        inset.set_ylabel("moved (mm)", fontsize=6)
+        inset.tick_params(labelsize=6)

@@ -11,6 +11,14 @@ above the bottom for 28 mm spheres on a 500 mm bend). The release height H0 is t
 striker's centre height above its datum at release, so it is also the height it falls
 to the impact; H1 and H2 are the maximum rises of the striker and of the target above
 their datums after the first collision and before any second one.
+
+Two things make the guide differ from two bobs hanging side by side, and both lower H1 by
+about 0.1 mm whatever e and H0 (measured: 0.09 mm at e = 0.786 from 100 mm): the
+striker meets the target 3.2° up the slope, so while the spheres are in contact (about
+3 ms) it slides some 2 mm down it; and the contact normal is tilted 1.6° from the
+striker's path, so part of the impulse lifts it off the guide, whose inelastic contact
+then takes that energy. At e near 1 the simulated H1 is therefore slightly negative. H2
+loses 0.2 % to the folds of the mesh.
 """
 
 from __future__ import annotations
@@ -26,17 +34,12 @@ from scipy import integrate
 from potatodem import engine, geometry
 from potatodem.campaign import RunSpec
 from potatodem.errors import EngineError, PotatodemError
-from potatodem.materials import ATOM_TYPES, MaterialCard, check_range
+from potatodem.materials import MaterialCard, check_range
 from potatodem.presets import Preset
 
 GRAVITY_M_S2 = 9.81
 EXTRACTOR = "guide/1"
-SEEDS = {
-    "seed_template": 15485863,
-    "seed_distribution": 15485867,
-    "seed_insert_target": 32452843,
-    "seed_insert_striker": 49979687,
-}
+NEIGHBOR_SKIN_M = 0.003  # liggghts-notes.md: the neighbour skin every deck uses
 # Mesh resolution. A sphere sliding along the bend crosses a fold between two segments
 # at every step of 180°/n_along, and the inelastic guide takes a little energy at each:
 # measured with e = 0.786 from 100 mm, the target's rise H2 came out 2.2 % low with 91
@@ -193,7 +196,9 @@ def guide_spec(
     label: str,
 ) -> RunSpec:
     """The run that releases the striker ``release_height_m`` above its datum."""
-    release_height_m = check_range("release height (m)", release_height_m, 0.0, 0.45, open_low=True)
+    release_height_m = check_range(
+        "release height (m)", release_height_m, 0.0, shape.centreline_radius_m, open_low=True
+    )
     release_angle = shape.release_angle_rad(release_height_m)
     fall_s = _fall_time_s(shape, release_angle)
     impact_speed = math.sqrt(2.0 * GRAVITY_M_S2 * release_height_m)
@@ -215,21 +220,18 @@ def guide_spec(
             -shape.inner_diameter_m,
             shape.centreline_radius_m + shape.inner_diameter_m,
         ],
-        "n_types": len(ATOM_TYPES),
-        "neighbor_skin_m": 0.003,
+        "neighbor_skin_m": NEIGHBOR_SKIN_M,
         **card.deck_context(),
         "time_step_s": dt,
         "thermo_every": max(1, n_steps // 10),
         "guide_mesh": GUIDE_MESH,
         "guide_curvature_deg": GUIDE_CURVATURE_DEG,
-        "sphere_radius_m": shape.sphere_radius_m,
         "density_kg_m3": card.density_kg_m3,
         "sphere_diameter_m": 2.0 * shape.sphere_radius_m,
         "striker_centre": [float(c) for c in striker],
         "target_centre": [float(c) for c in target],
         "print_every": print_every,
         "n_steps": n_steps,
-        **SEEDS,
     }
     deck = engine.render("guide.in.j2", context)
     inputs = {

@@ -34,6 +34,7 @@ import numpy as np
 
 from potatodem.shapes.solid import Cut, CutSolid
 
+
 def _sector(half_angle_deg: float) -> tuple[Cut, Cut]:
     """Two cuts containing the z axis, bounding a sector of ``2 half_angle`` about +x."""
     h = math.radians(half_angle_deg)

@@ -12,6 +12,7 @@ from potatodem.shapes.build import build_clump
 from potatodem.shapes.build import report as clump_report
 from potatodem.shapes.library import SUBTYPES, PieceSize
 
+
 def specimen_size(dataset, specimen: str) -> tuple[PieceSize, str]:
     """Mean dimensions of a subtype: from the specimens table when the dataset has one,
     else from its ``[specimens.<name>]`` table. Returns the size and where it came from."""

@@ -28,9 +28,8 @@ from potatodem.fitting.regression import PolynomialFit
 from potatodem.materials import card_from_dataset, check_range
 from potatodem.presets import Preset
 from potatodem.workflows.common import material_card_text
+from potatodem.workflows.restitution import RESTITUTION_LIMITS
 
-# LIGGGHTS accepts 0.05 < e <= 1; a sweep is widened no further than this.
-RESTITUTION_LIMITS = (0.06, 1.0)
 TEST = "pendulum"
 STRIKER = "h1_rise_mm"  # H1: the striker's rise after the collision
 TARGET = "h2_rise_mm"  # H2: the target's rise
