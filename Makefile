@@ -10,7 +10,8 @@ DATASET ?= dutch15
 OUT    ?= potatodem-results
 SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: setup liggghts demo test smoke lint format clean restitution benchmark
+.PHONY: setup liggghts demo test smoke lint format clean benchmark measure shapes \
+	calibrate-restitution calibrate-guide calibrate-friction calibrate-all
 
 setup: liggghts $(STAMP)
 
@@ -31,15 +32,33 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
-# The main job on the bundled dataset.
-demo: setup
-	$(BIN)/potatodem calibrate restitution --pair tuber-steel --dataset $(DATASET) \
-	  --preset $(PRESET) --out $(OUT)/$(DATASET)
+POTATODEM := $(BIN)/potatodem
+RESULTS := $(OUT)/$(DATASET)
+STAGE_OPTS := --dataset $(DATASET) --preset $(PRESET) --out $(RESULTS)
 
-# Batch stages (same run store, finished runs are reused).
-restitution: setup
-	$(BIN)/potatodem calibrate restitution --pair tuber-steel --dataset $(DATASET) \
-	  --preset $(PRESET) --out $(OUT)/$(DATASET)
+# The main job on the bundled dataset: every stage in the order of the workflow.
+demo: setup measure shapes calibrate-restitution calibrate-guide calibrate-friction
+	@echo "results: $(RESULTS)"
+
+# Batch stages (one run store: finished runs are reused by every stage and rerun).
+measure: setup
+	$(POTATODEM) measure $(DATASET) --out $(RESULTS)
+
+shapes: setup
+	$(POTATODEM) shapes build $(STAGE_OPTS)
+	$(POTATODEM) shapes show $(STAGE_OPTS)
+
+calibrate-restitution: setup
+	$(POTATODEM) calibrate restitution --pair tuber-steel $(STAGE_OPTS)
+
+calibrate-guide: setup
+	$(POTATODEM) calibrate restitution --pair tuber-tuber $(STAGE_OPTS)
+
+calibrate-friction: setup calibrate-restitution
+	$(POTATODEM) calibrate friction --mode sliding $(STAGE_OPTS)
+	$(POTATODEM) calibrate friction --mode rolling $(STAGE_OPTS)
+
+calibrate-all: calibrate-restitution calibrate-guide calibrate-friction
 
 test: setup
 	$(BIN)/python -m pytest
@@ -58,6 +77,9 @@ format: setup
 
 benchmark: setup
 	$(BIN)/python benchmarks/overhead.py --preset $(PRESET)
+	$(BIN)/python benchmarks/guide.py
+	$(BIN)/python benchmarks/friction.py
+	$(BIN)/python benchmarks/shapes.py
 
 clean:
 	rm -rf $(OUT) .pytest_cache .ruff_cache build dist

@@ -167,6 +167,30 @@ def shapes_build(dataset_name, preset, spheres, out, as_json):
     click.echo(json.dumps(result, indent=2, sort_keys=True) if as_json else summary(result))
 
 
+@shapes.command("show")
+@_dataset_option
+@_preset_option
+@click.option(
+    "--spheres",
+    type=click.IntRange(2, 500),
+    default=None,
+    help="Spheres per clump [default: from the preset].",
+)
+@_out_option
+def shapes_show(dataset_name, preset, spheres, out):
+    """A PNG of the eight clumps side by side, cut faces coloured (no display needed)."""
+    from potatodem.datasets import load_dataset
+    from potatodem.presets import get_preset
+    from potatodem.shapes.render import render_clumps
+    from potatodem.workflows.shapes import build_library
+
+    ds = load_dataset(dataset_name)
+    folder = _results_dir(out, ds.name) / "shapes"
+    result = build_library(ds, get_preset(preset), folder, n_spheres=spheres)
+    path = render_clumps(result["_clumps"], folder / "clumps.png")
+    click.echo(str(path))
+
+
 @main.group("calibrate")
 def calibrate():
     """Calibrate contact parameters against a dataset's recordings."""
