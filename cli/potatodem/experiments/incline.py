@@ -16,6 +16,13 @@ A run has two phases:
    ``ramp_s``) to ``tilt_rate_deg_s`` and then stays constant, until the onset rule fires
    or the angle passes ``max_angle_deg``.
 
+The plate is a primitive wall (``wall/gran ... primitive zplane 0``: an infinite steel plane,
+no edges for the clump to reach) with the decks' Hertz / tangential-history contact; its
+rolling-friction model is a parameter (``rolling_model``, ``rolling_torsion``; the friction
+workflow explains its choice). While the clump settles a viscous drag takes out the spin
+about the vertical that the landing leaves (nothing resists it on a single contact); the
+drag is removed before the tilt starts.
+
 Onset rule: the clump's centre of mass has moved ``onset_distance`` along the plate (in
 the plate's plane, from its settled position). The deck checks it every
 ``CHECK_INTERVAL_S`` only to end the run; the onset angle is read from the sampled trace,
@@ -338,14 +345,12 @@ def onset_from_trace(time_s, angle_deg, moved_m, onset_distance_m: float) -> dic
 def extract(run_dir: Path, protocol: InclineProtocol) -> dict:
     """Settle state, onset angle, the motion before it, and the rotation at onset."""
     run_dir = Path(run_dir)
-    settled = engine.parse_print(run_dir / "settled.txt")
-    if settled.empty:
-        raise EngineError(f"the deck recorded no settled state (run directory {run_dir})")
-    trace = read_trace(run_dir)
-    moved = np.hypot(trace["dx_m"], trace["dy_m"])
     log = (run_dir / "log.liggghts").read_text(errors="replace")
     if DONE_MARKER not in log:
         raise EngineError(f"the incline deck did not reach its end (run directory {run_dir})")
+    settled = engine.parse_print(run_dir / "settled.txt")
+    if settled.empty:
+        raise EngineError(f"the deck recorded no settled state (run directory {run_dir})")
     state = settled.iloc[0]
     if not state["window_kinetic_energy_j"] < state["threshold_j"]:
         raise EngineError(
@@ -353,6 +358,8 @@ def extract(run_dir: Path, protocol: InclineProtocol) -> dict:
             f"{state['window_kinetic_energy_j']:.3g} J, criterion {state['threshold_j']:.3g} J "
             f"(run directory {run_dir})"
         )
+    trace = read_trace(run_dir)
+    moved = np.hypot(trace["dx_m"], trace["dy_m"])
     reference = [state[k] for k in ("qw", "qx", "qy", "qz")]
     rotation = rotation_deg(trace["qw"], trace["qx"], trace["qy"], trace["qz"], reference)
     onset = onset_from_trace(trace["t_s"], trace["angle_deg"], moved, protocol.onset_distance_m)
