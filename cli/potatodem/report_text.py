@@ -77,6 +77,8 @@ def restitution_summary(result: dict) -> str:
         f"  include file: {result['files']['include']}",
         f"  plot: {result['files']['plot']}",
     ]
+    if result.get("trend", {}).get("note"):
+        tail.insert(0, f"  note: {result['trend']['note']}")
     for w in eng["warnings"]:
         tail.append(f"  LIGGGHTS warning: {w}")
     return "\n".join(head) + "\n" + _render(table) + "\n".join(tail)

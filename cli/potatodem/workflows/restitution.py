@@ -254,6 +254,7 @@ def calibrate_tuber_steel(
     rows = [comparison(r) for _, r in measured.sort_values("release_height_mm").iterrows()]
     confirmation = next(r for r in rows if math.isclose(r["release_height_mm"], height_mm))
     validation = [r for r in rows if not math.isclose(r["release_height_mm"], height_mm)]
+    trend = restitution_trend(rows)
 
     outcomes = campaign.outcomes
     unique = {}
@@ -300,6 +301,7 @@ def calibrate_tuber_steel(
         },
         "confirmation": confirmation,
         "validation": validation,
+        "trend": trend,
         "study": {"value": study_value, "note": STUDY_NOTE},
         "clump": clump_info,
         "friction_during_drop": friction,
@@ -324,6 +326,35 @@ def calibrate_tuber_steel(
     }
     write_outputs(result, calibrated_card, out_dir)
     return result
+
+
+def restitution_trend(rows: list[dict]) -> dict:
+    """How the apparent restitution changes with release height, measured and simulated.
+
+    A calibration at one height transfers to the others only if both change the same
+    way; when a validation misses, this says whether the model's trend is the reason.
+    """
+    heights = np.array([r["release_height_mm"] for r in rows])
+    measured = np.sqrt(np.array([r["measured_rebound_mm"] for r in rows]) / heights)
+    simulated = np.array([r["apparent_restitution"] for r in rows])
+    out = {"release_height_mm": heights.tolist(), "measured_apparent_e": measured.tolist(),
+           "simulated_apparent_e": simulated.tolist()}
+    if len(rows) < 2:
+        return out
+    slope_m = float(np.polyfit(heights, measured, 1)[0]) * 100
+    slope_s = float(np.polyfit(heights, simulated, 1)[0]) * 100
+    out.update({"measured_slope_per_100_mm": slope_m, "simulated_slope_per_100_mm": slope_s})
+    missed = [r["release_height_mm"] for r in rows if not r["within_measured_sd"]]
+    if missed:
+        out["note"] = (
+            f"the rebound at {', '.join(f'{h:g}' for h in missed)} mm falls outside the "
+            f"measured sd: the measured apparent e changes by {slope_m:+.3f} per 100 mm of "
+            f"release height, the simulated clump's by {slope_s:+.3f}. A constant pair "
+            "coefficient cannot follow a different trend; the model lacks whatever makes the "
+            "tubers' restitution depend on impact speed (or the recordings carry a height "
+            "bias)."
+        )
+    return out
 
 
 def write_outputs(result: dict, card, out_dir: Path) -> None:
