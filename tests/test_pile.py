@@ -97,7 +97,7 @@ def test_the_insertion_region_fits_the_clumps_between_the_walls(two_template_mix
     half = pile.PLATE_SIZE_M / 2
     assert -half < region[0] and region[1] < half and region[4] > 0.0
     volume = (region[1] - region[0]) * (region[3] - region[2]) * (region[5] - region[4])
-    clumps = 200 * sum(e.number_fraction * e.volume_m3() for e in two_template_mix.entries)
+    clumps = 200 * sum(e.number_fraction * e.volume_m3 for e in two_template_mix.entries)
     assert clumps / volume == pytest.approx(pile.INSERT_VOLUME_FRACTION, rel=0.05)
     walls = geometry.read_stl(spec.inputs["walls.stl"])
     assert walls.points[:, 2].max() > region[5]

@@ -37,12 +37,12 @@ def dutch15():
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    """A private clump cache for this module (the first build of 8 clumps takes ~40 s)."""
-    with pytest.MonkeyPatch.context() as patch:
-        folder = tmp_path_factory.mktemp("clump-cache")
-        patch.setenv("POTATODEM_CACHE", str(folder))
-        yield folder
+def cache():
+    """The test session's clump cache (tests/conftest.py; the first build of the eight
+    26-sphere clumps takes ~40 s, later tests and runs reuse them)."""
+    from potatodem.shapes.build import cache_dir
+
+    return cache_dir()
 
 
 @pytest.fixture(scope="module")
@@ -124,7 +124,8 @@ def test_a_cached_clump_is_the_one_that_was_built(clumps_26, dutch15, cache):
     name = "triple_cut_wedge"
     assert list((cache / "clumps").glob("*.json")), "the build wrote no cache entry"
     again = build_clump(
-        name, specimen_size(dutch15, name)[0], QUICK.clump_spheres, QUICK.clump_grid_points
+        name, specimen_size(dutch15, name)[0], QUICK.clump_spheres, QUICK.clump_grid_points,
+        use_cache=False,
     )
     assert np.array_equal(again.radii_m, clumps_26[name].radii_m)
     assert np.array_equal(again.centres_m, clumps_26[name].centres_m)

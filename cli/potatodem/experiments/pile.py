@@ -90,7 +90,7 @@ def pile_spec(
         raise PotatodemError(
             f"a {plate_size_m * 1000:.0f} mm plate is narrower than the largest clump"
         )
-    volumes = [e.volume_m3() for e in mix.entries]
+    volumes = [e.volume_m3 for e in mix.entries]
     if exact_composition:
         counts = _exact_counts([e.number_fraction for e in mix.entries], n_clumps)
         groups = [([i], c) for i, c in enumerate(counts) if c > 0]

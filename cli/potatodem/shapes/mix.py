@@ -10,6 +10,7 @@ fractions, so number proportions are converted with each class's mass.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -41,7 +42,9 @@ class MixEntry:
     def file_name(self) -> str:
         return f"clump_{self.subtype}_{round(self.scale * 1000):04d}.txt"
 
+    @functools.cached_property
     def volume_m3(self) -> float:
+        """Volume of the sphere union (Monte Carlo, computed once)."""
         return float(self.clump.mass_properties(1.0, n=100_000)["clump"]["volume_m3"])
 
 
@@ -51,7 +54,7 @@ class ClumpMix:
     density_kg_m3: float
 
     def mass_fractions(self) -> list[float]:
-        masses = np.array([e.number_fraction * e.volume_m3() for e in self.entries])
+        masses = np.array([e.number_fraction * e.volume_m3 for e in self.entries])
         return (masses / masses.sum()).tolist()
 
     def proportions_by_subtype(self) -> dict[str, float]:
@@ -68,8 +71,14 @@ class ClumpMix:
         return min(e.clump.min_radius_m for e in self.entries)
 
     def max_bounding_radius_m(self) -> float:
-        return max(float(np.max(np.linalg.norm(e.clump.centres_m, axis=1) + e.clump.radii_m))
-                   for e in self.entries)
+        """Largest reach of any clump from its centre of mass (an upper bound of LIGGGHTS's
+        bounding radius)."""
+        reach = []
+        for e in self.entries:
+            com = e.clump.mass_properties(1.0, n=50_000)["clump"]["com_m"]
+            reach.append(float(np.max(np.linalg.norm(e.clump.centres_m - com, axis=1)
+                                      + e.clump.radii_m)))
+        return max(reach)
 
     def deck_context(self, mc_tries: int, distribution_seed: int = 1000003) -> dict:
         """Values for ``partials/clump_mix.j2``."""
