@@ -8,6 +8,12 @@ STAMP  := $(VENV)/.potatodem-installed
 PRESET ?= quick
 DATASET ?= dutch15
 OUT    ?= potatodem-results
+# Campaigns: LIGGGHTS processes at a time (default: the number of cores), the run store
+# (default: $POTATODEM_RUNS or potatodem-results/runs) and other executor options, e.g.
+# EXECUTOR="--scheduler tcp://10.0.0.5:8786" or EXECUTOR="--cluster slurm --queue short".
+WORKERS ?=
+RUNS    ?=
+EXECUTOR ?=
 SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: setup liggghts demo test smoke lint format clean benchmark measure shapes \
@@ -35,12 +41,14 @@ $(STAMP): pyproject.toml
 POTATODEM := $(BIN)/potatodem
 RESULTS := $(OUT)/$(DATASET)
 STAGE_OPTS := --dataset $(DATASET) --preset $(PRESET) --out $(RESULTS)
+CAMPAIGN_OPTS := $(if $(WORKERS),--workers $(WORKERS)) $(if $(RUNS),--runs $(RUNS)) $(EXECUTOR)
 
 # The main job on the bundled dataset: every stage in the order of the workflow.
 demo: setup measure shapes calibrate-restitution calibrate-guide calibrate-friction
 	@echo "results: $(RESULTS)"
 
-# Batch stages (one run store: finished runs are reused by every stage and rerun).
+# Batch stages (one run store: finished runs are reused by every stage and rerun). Stages
+# may run at once (`make -j2 calibrate-all WORKERS=1`): runs they share are computed once.
 measure: setup
 	$(POTATODEM) measure $(DATASET) --out $(RESULTS)
 
@@ -49,14 +57,14 @@ shapes: setup
 	$(POTATODEM) shapes show $(STAGE_OPTS)
 
 calibrate-restitution: setup
-	$(POTATODEM) calibrate restitution --pair tuber-steel $(STAGE_OPTS)
+	$(POTATODEM) calibrate restitution --pair tuber-steel $(STAGE_OPTS) $(CAMPAIGN_OPTS)
 
 calibrate-guide: setup
-	$(POTATODEM) calibrate restitution --pair tuber-tuber $(STAGE_OPTS)
+	$(POTATODEM) calibrate restitution --pair tuber-tuber $(STAGE_OPTS) $(CAMPAIGN_OPTS)
 
 calibrate-friction: setup calibrate-restitution
-	$(POTATODEM) calibrate friction --mode sliding $(STAGE_OPTS)
-	$(POTATODEM) calibrate friction --mode rolling $(STAGE_OPTS)
+	$(POTATODEM) calibrate friction --mode sliding $(STAGE_OPTS) $(CAMPAIGN_OPTS)
+	$(POTATODEM) calibrate friction --mode rolling $(STAGE_OPTS) $(CAMPAIGN_OPTS)
 
 calibrate-all: calibrate-restitution calibrate-guide calibrate-friction
 
@@ -80,6 +88,7 @@ benchmark: setup
 	$(BIN)/python benchmarks/guide.py
 	$(BIN)/python benchmarks/friction.py
 	$(BIN)/python benchmarks/shapes.py
+	$(BIN)/python benchmarks/executor.py
 
 clean:
 	rm -rf $(OUT) .pytest_cache .ruff_cache build dist

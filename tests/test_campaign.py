@@ -160,7 +160,7 @@ def test_outputs_that_cannot_be_read_are_an_engine_error_and_no_result(
     tmp_path, pinned_version, monkeypatch
 ):
     def ran(deck, run_dir, inputs, timeout_s, stop_marker):
-        run_dir.mkdir(parents=True)
+        run_dir.mkdir(parents=True, exist_ok=True)
         return engine.EngineRun(run_dir, 0, 0.1, 0.05)
 
     monkeypatch.setattr(engine, "run", ran)

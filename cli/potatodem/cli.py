@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
@@ -11,6 +12,13 @@ import click
 
 from potatodem import __version__
 from potatodem.errors import PotatodemError
+from potatodem.executor import (
+    CLUSTERS,
+    LOCAL_DASK_MIN_RUNS,
+    ExecutorConfig,
+    ExecutorError,
+    configure,
+)
 from potatodem.presets import PRESETS
 
 DEFAULT_RESULTS = Path("potatodem-results")
@@ -22,7 +30,7 @@ class Potatodem(click.Group):
     def main(self, *args, **kwargs):
         try:
             return super().main(*args, standalone_mode=False, **kwargs)
-        except PotatodemError as exc:
+        except PotatodemError as exc:  # a failed campaign adds one line per failed run
             click.echo(f"potatodem: error: {exc}", err=True)
             sys.exit(2)
         except click.exceptions.Abort:
@@ -43,6 +51,107 @@ def _stderr(line: str) -> None:
 
 def _quiet(line: str) -> None:
     pass
+
+
+def _runs_option(f):
+    return click.option(
+        "--runs",
+        type=click.Path(file_okay=False, path_type=Path),
+        default=None,
+        help="Run store shared by all commands [default: $POTATODEM_RUNS or "
+        "potatodem-results/runs]; on a cluster it must be on a filesystem every worker sees.",
+    )(f)
+
+
+_CAMPAIGN_OPTIONS = [
+    click.option(
+        "--workers",
+        type=click.IntRange(1, 4096),
+        default=None,
+        help="LIGGGHTS processes at a time (with --cluster slurm|pbs: Dask workers to "
+        "ask for) [default: number of cores].",
+    ),
+    click.option(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="Send the runs to a running Dask scheduler, e.g. tcp://10.0.0.5:8786.",
+    ),
+    click.option(
+        "--cluster",
+        type=click.Choice(CLUSTERS),
+        default="auto",
+        show_default=True,
+        help="Where runs execute: auto (threads; a local Dask cluster for batches of "
+        f"{LOCAL_DASK_MIN_RUNS} runs or more), threads, local (a local Dask cluster), slurm "
+        "or pbs (batch jobs through dask-jobqueue).",
+    ),
+    click.option("--queue", default=None, help="Batch queue/partition (slurm, pbs)."),
+    click.option("--walltime", default=None, help="Wall time of one batch job, e.g. 02:00:00."),
+    click.option(
+        "--cores",
+        type=click.IntRange(1, 1024),
+        default=None,
+        help="Cores of one batch job: as many single-threaded Dask workers [default: 1].",
+    ),
+    click.option(
+        "--memory", default=None, help="Memory of one batch job, e.g. 8GiB [default: 2GiB]."
+    ),
+    click.option("--account", default=None, help="Account/project charged for the batch jobs."),
+    click.option(
+        "--cluster-config",
+        type=click.Path(exists=True, dir_okay=False, path_type=Path),
+        default=None,
+        help="YAML in Dask's jobqueue format (jobqueue: slurm: ...) for everything else "
+        "(job script prologue, interface, extra directives).",
+    ),
+    click.option("--quiet", is_flag=True, help="No progress bar or progress lines."),
+    _runs_option,
+]
+
+
+def _campaign_options(f):
+    """The options of every multi-run command: run store, executor, quiet.
+
+    The command runs inside the configured executor and receives ``runs``, ``workers``
+    (resolved to a number) and ``quiet``."""
+
+    @functools.wraps(f)
+    def command(
+        *args,
+        scheduler,
+        cluster,
+        queue,
+        walltime,
+        cores,
+        memory,
+        account,
+        cluster_config,
+        workers,
+        quiet,
+        **kwargs,
+    ):
+        try:
+            config = ExecutorConfig(
+                workers=workers,
+                cluster=cluster,
+                scheduler=scheduler,
+                queue=queue,
+                walltime=walltime,
+                cores=cores,
+                memory=memory,
+                account=account,
+                cluster_config=cluster_config,
+                progress=not quiet,
+            )
+        except ExecutorError as exc:
+            raise click.UsageError(str(exc)) from None
+        with configure(config):
+            return f(*args, workers=config.n_workers, quiet=quiet, **kwargs)
+
+    for option in reversed(_CAMPAIGN_OPTIONS):
+        command = option(command)
+    return command
 
 
 def _results_dir(out: Path | None, dataset_name: str) -> Path:
@@ -248,25 +357,13 @@ def calibrate():
     default=None,
     help="Results folder [default: potatodem-results/<dataset>].",
 )
-@click.option(
-    "--runs",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Run store shared by all commands [default: $POTATODEM_RUNS or potatodem-results/runs].",
-)
-@click.option(
-    "--workers",
-    type=click.IntRange(1, 256),
-    default=None,
-    help="LIGGGHTS processes at a time [default: number of cores].",
-)
+@_campaign_options
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
-@click.option("--quiet", is_flag=True, help="No progress lines.")
 def calibrate_restitution(
     pair, dataset_name, preset, sweep_range, points, height_mm, out, runs, workers, as_json, quiet
 ):
     """Calibrate a restitution coefficient: sweep, fit, invert, confirm, validate."""
-    from potatodem.campaign import RunStore, default_workers
+    from potatodem.campaign import RunStore
     from potatodem.datasets import load_dataset
     from potatodem.presets import get_preset
 
@@ -287,7 +384,7 @@ def calibrate_restitution(
         sweep_range=sweep_range,
         n_points=points,
         height_mm=height_mm,
-        workers=workers or default_workers(),
+        workers=workers,
         report=report,
     )
     click.echo(json.dumps(result, indent=2, sort_keys=True) if as_json else summary(result))
@@ -319,25 +416,13 @@ def calibrate_restitution(
     help="Sweep points [default: from the preset].",
 )
 @_out_option
-@click.option(
-    "--runs",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Run store [default: $POTATODEM_RUNS or potatodem-results/runs].",
-)
-@click.option(
-    "--workers",
-    type=click.IntRange(1, 256),
-    default=None,
-    help="LIGGGHTS processes at a time [default: number of cores].",
-)
+@_campaign_options
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
-@click.option("--quiet", is_flag=True, help="No progress lines.")
 def calibrate_friction_command(
     mode, dataset_name, preset, sweep_range, points, out, runs, workers, as_json, quiet
 ):
     """Calibrate tuber-steel friction from the tilting plane: onset angle vs coefficient."""
-    from potatodem.campaign import RunStore, default_workers
+    from potatodem.campaign import RunStore
     from potatodem.datasets import load_dataset
     from potatodem.presets import get_preset
     from potatodem.workflows.friction import calibrate_friction, summary
@@ -353,10 +438,133 @@ def calibrate_friction_command(
         results_dir=results,
         sweep_range=sweep_range,
         n_points=points,
-        workers=workers or default_workers(),
+        workers=workers,
         report=_quiet if quiet else _stderr,
     )
     click.echo(json.dumps(result, indent=2, sort_keys=True) if as_json else summary(result))
+
+
+@main.group("runs")
+def runs_group():
+    """Inspect and prune the run store (finished, failed, running and unfinished runs)."""
+
+
+def _age(seconds: float) -> str:
+    for unit, size in (("d", 86400), ("h", 3600), ("min", 60)):
+        if seconds >= size:
+            return f"{seconds / size:.0f} {unit}"
+    return f"{seconds:.0f} s"
+
+
+def _entry_dict(entry) -> dict:
+    return {
+        "hash": entry.key,
+        "status": entry.status,
+        "label": entry.label,
+        "loop_time_s": entry.loop_time_s,
+        "age_s": entry.age_s(),
+        "directory": str(entry.path),
+        "error": entry.error,
+    }
+
+
+@runs_group.command("list")
+@_runs_option
+@click.option(
+    "--status",
+    type=click.Choice(["done", "failed", "running", "unfinished"]),
+    default=None,
+    help="Only runs with this status.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the runs as JSON on stdout.")
+def runs_list(runs, status, as_json):
+    """One line per run: hash, status, LIGGGHTS loop time, age, label (oldest first)."""
+    from potatodem.campaign import RunStore
+
+    store = RunStore(_runs_dir(runs))
+    entries = [e for e in store.entries() if status in (None, e.status)]
+    if as_json:
+        click.echo(json.dumps([_entry_dict(e) for e in entries], indent=2))
+        return
+    for e in entries:
+        loop = f"{e.loop_time_s:9.2f} s" if e.loop_time_s is not None else f"{'-':>11s}"
+        click.echo(f"{e.key}  {e.status:10s} {loop}  {_age(e.age_s()):>7s}  {e.label}")
+    counts = {s: sum(e.status == s for e in entries) for s in ("done", "failed", "running")}
+    unfinished = len(entries) - sum(counts.values())
+    click.echo(
+        f"{len(entries)} runs in {store.root}: {counts['done']} done, {counts['failed']} "
+        f"failed, {counts['running']} running, {unfinished} unfinished",
+        err=True,
+    )
+
+
+@runs_group.command("show")
+@click.argument("run_hash", metavar="HASH")
+@_runs_option
+@click.option("--json", "as_json", is_flag=True, help="Print the run as JSON on stdout.")
+def runs_show(run_hash, runs, as_json):
+    """A run's status, result (or error) and files; HASH may be a unique prefix."""
+    from potatodem.campaign import ERROR, RESULT, RunStore
+
+    entry = RunStore(_runs_dir(runs)).find(run_hash)
+    files = sorted(p for p in entry.path.iterdir() if p.is_file())
+    record = _entry_dict(entry)
+    for name, path in (("result", entry.path / RESULT), ("error_record", entry.path / ERROR)):
+        if path.exists():
+            record[name] = json.loads(path.read_text())
+    record["files"] = [{"name": p.name, "bytes": p.stat().st_size} for p in files]
+    if as_json:
+        click.echo(json.dumps(record, indent=2, sort_keys=True))
+        return
+    click.echo(f"run {entry.key}: {entry.status}, {entry.label}")
+    click.echo(f"directory {entry.path}")
+    if entry.error:
+        click.echo(f"error: {entry.error}")
+    if "result" in record:
+        click.echo(json.dumps(record["result"], indent=2, sort_keys=True))
+    click.echo("files:")
+    for f in record["files"]:
+        click.echo(f"  {f['bytes']:>12,d}  {f['name']}")
+
+
+@runs_group.command("clean")
+@_runs_option
+@click.option("--all", "everything", is_flag=True, help="Remove finished runs too.")
+@click.option(
+    "--older-than",
+    "older_than_days",
+    type=click.FloatRange(min=0),
+    default=None,
+    metavar="DAYS",
+    help="Remove every run (finished too) computed, failed or started more than DAYS ago.",
+)
+@click.option("--yes", is_flag=True, help="Do not ask for confirmation.")
+def runs_clean(runs, everything, older_than_days, yes):
+    """Remove failed and unfinished runs (never one that is running)."""
+    from potatodem.campaign import RunStore
+
+    store = RunStore(_runs_dir(runs))
+    older_than_s = None if older_than_days is None else older_than_days * 86400
+    chosen = store.select(everything=everything, older_than_s=older_than_s)
+    if not chosen:
+        click.echo(f"nothing to remove in {store.root}")
+        return
+    counts = {s: sum(e.status == s for e in chosen) for s in ("done", "failed", "unfinished")}
+    summary = ", ".join(f"{n} {s}" for s, n in counts.items() if n)
+    if not yes:
+        try:
+            confirmed = click.confirm(
+                f"remove {len(chosen)} runs ({summary}) from {store.root}?", err=True
+            )
+        except click.exceptions.Abort:
+            raise click.ClickException("nothing removed (confirm, or pass --yes)") from None
+        if not confirmed:
+            click.echo("nothing removed")
+            return
+    removed = sum(store.remove(e) for e in chosen)
+    skipped = len(chosen) - removed
+    note = f"; {skipped} started or finished meanwhile and were kept" if skipped else ""
+    click.echo(f"removed {removed} runs ({summary}) from {store.root}{note}")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -5,6 +5,8 @@ Nothing else in potatodem touches a LIGGGHTS file format or starts the binary.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import functools
 import math
 import os
@@ -115,6 +117,20 @@ def template_source(template: str, search_path: Path | None = None) -> str:
 
 
 # --------------------------------------------------------------------------- run
+_PR_SET_PDEATHSIG = 1  # prctl option (linux/prctl.h)
+try:
+    _LIBC = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+except OSError:  # pragma: no cover - no C library to ask
+    _LIBC = None
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGKILL it when its parent dies (Linux), so a campaign
+    killed with ``kill -9`` leaves no LIGGGHTS writing into a run directory being redone."""
+    if _LIBC is not None and hasattr(_LIBC, "prctl"):
+        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
 @dataclass
 class EngineRun:
     run_dir: Path
@@ -123,6 +139,7 @@ class EngineRun:
     loop_time_s: float
     warnings: list[str] = field(default_factory=list)
     log_text: str = ""
+    lost_atoms: int = 0
 
 
 def executable() -> str:
@@ -180,6 +197,7 @@ def run(
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
             start_new_session=True,
+            preexec_fn=_die_with_parent if os.name == "posix" else None,
         )
         # a blocking wait (Popen.wait with a timeout polls and adds up to 50 ms per run)
         timer = threading.Timer(timeout_s, kill_on_timeout, args=(proc,))
@@ -216,12 +234,43 @@ def run(
         loop_time_s=loop_time(log_text),
         warnings=important_warnings(log_text),
         log_text=log_text,
+        lost_atoms=lost_atoms(log_text),
     )
 
 
 def loop_time(log_text: str) -> float:
     """Sum of LIGGGHTS's ``Loop time of X`` over every ``run`` in the log, seconds."""
     return sum(float(m) for m in re.findall(r"Loop time of ([0-9.eE+-]+)", log_text))
+
+
+def thermo_atoms(log_text: str) -> list[int]:
+    """The ``Atoms`` column of every thermo table in the log, in order (all runs).
+
+    A table runs from its ``Step ... Atoms`` header to ``Loop time``; the ``INFO`` lines
+    LIGGGHTS prints between its rows are skipped."""
+    counts: list[int] = []
+    column, width = None, 0
+    for line in log_text.splitlines():
+        words = line.split()
+        if "Step" in words and "Atoms" in words:
+            column, width = words.index("Atoms"), len(words)
+        elif line.startswith("Loop time"):
+            column = None
+        elif column is not None and len(words) == width:
+            try:
+                row = [float(w) for w in words]
+            except ValueError:
+                continue
+            counts.append(int(row[column]))
+    return counts
+
+
+def lost_atoms(log_text: str) -> int:
+    """Atoms (spheres) that left the domain: the sum of the drops of the thermo ``Atoms``
+    column (decks use ``thermo_modify lost ignore``, so LIGGGHTS itself does not stop).
+    A loss and an insertion between two thermo lines cancel; print thermo often enough."""
+    counts = thermo_atoms(log_text)
+    return sum(max(0, a - b) for a, b in zip(counts, counts[1:], strict=False))
 
 
 def important_warnings(log_text: str) -> list[str]:

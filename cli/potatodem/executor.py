@@ -1,0 +1,349 @@
+"""Where the runs of a campaign execute: this process, local threads, or Dask.
+
+One interface for every multi-run command. The command line builds an
+:class:`ExecutorConfig` once and enters :func:`configure`; :func:`potatodem.campaign.execute`
+then sends every batch of runs to the executor in force, which picks a backend:
+
+- ``inline``: one run at a time in this thread (``--workers 1``, or a batch of one run);
+- ``threads``: ``workers`` threads of this process, each waiting on its own LIGGGHTS
+  process (a run is a subprocess, so threads scale as well as processes do);
+- ``dask``: a ``dask.distributed`` client, on a local cluster of worker processes
+  (``LocalCluster``), an existing scheduler (``--scheduler ADDRESS``) or a SLURM/PBS
+  cluster through dask-jobqueue (``--cluster slurm|pbs``).
+
+With the default ``--cluster auto`` a local Dask cluster is started only for a batch of at
+least :data:`LOCAL_DASK_MIN_RUNS` runs to compute, since its start-up (about 1.5 s on two
+cores) costs more than it saves on a few short runs; once started it serves every later
+batch of the command. Dask is imported only when it is used.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from potatodem.errors import PotatodemError
+
+CLUSTERS = ("auto", "threads", "local", "slurm", "pbs")
+JOBQUEUE = ("slurm", "pbs")
+# A local Dask cluster starts in about 1.5 s (scheduler, worker processes, imports):
+# worth it from this many runs in one batch (see benchmarks/executor.py).
+LOCAL_DASK_MIN_RUNS = 16
+# Cores and memory of one batch job when neither the options nor the Dask config say.
+DEFAULT_JOB_CORES = 1
+DEFAULT_JOB_MEMORY = "2GiB"
+SCHEDULER_TIMEOUT_S = 30
+
+
+class ExecutorError(PotatodemError):
+    """The executor could not be started (no scheduler at the address, a bad cluster set-up)."""
+
+
+class TaskLost(PotatodemError):
+    """A task did not come back: the process running it died (a run failure, not a crash)."""
+
+
+def default_workers() -> int:
+    """Cores of this machine that this process may use (at least 1)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+@dataclass(frozen=True)
+class ExecutorConfig:
+    """How the runs of every campaign of a command execute, and whether progress shows.
+
+    ``workers``: LIGGGHTS processes at a time (local threads or local Dask workers; for a
+    batch cluster the number of Dask workers asked for); ``None`` is the number of cores.
+    ``cluster``: ``auto`` (threads, or a local Dask cluster for large batches), ``threads``,
+    ``local`` (always a local Dask cluster), ``slurm`` or ``pbs`` (dask-jobqueue).
+    ``scheduler``: the address of a running Dask scheduler (then ``cluster`` is ``auto``).
+    ``queue``/``walltime``/``cores``/``memory``/``account``: the batch job of one worker
+    group (``cores`` single-threaded workers per job); unset ones come from
+    ``cluster_config`` (a YAML file in Dask's ``jobqueue:`` format) or Dask's own config.
+    ``progress``: show a progress bar (or, when stderr is no terminal, counted lines).
+    """
+
+    workers: int | None = None
+    cluster: str = "auto"
+    scheduler: str | None = None
+    queue: str | None = None
+    walltime: str | None = None
+    cores: int | None = None
+    memory: str | None = None
+    account: str | None = None
+    cluster_config: Path | None = None
+    progress: bool = False
+
+    def __post_init__(self):
+        if self.cluster not in CLUSTERS:
+            raise ExecutorError(
+                f"unknown cluster '{self.cluster}' (choose from {', '.join(CLUSTERS)})"
+            )
+        if self.scheduler and self.cluster != "auto":
+            raise ExecutorError("give either a scheduler address or a cluster, not both")
+        if self.cluster not in JOBQUEUE:
+            job = [
+                name
+                for name in ("queue", "walltime", "cores", "memory", "account", "cluster_config")
+                if getattr(self, name) is not None
+            ]
+            if job:
+                raise ExecutorError(
+                    f"{', '.join(job)} apply only to a batch cluster (slurm or pbs)"
+                )
+
+    @property
+    def n_workers(self) -> int:
+        return self.workers or default_workers()
+
+    @property
+    def remote(self) -> bool:
+        """Runs go to other machines: never run one in this process."""
+        return bool(self.scheduler) or self.cluster in JOBQUEUE
+
+
+class Executor:
+    """Runs tasks for a sequence of batches; owns its thread pool or Dask client.
+
+    Backends start on first use and stop in :meth:`close`. ``map`` yields
+    ``(index, value)`` as tasks finish; a task whose worker died yields a :class:`TaskLost`
+    as its value; any other exception of a task is raised.
+    """
+
+    def __init__(self, config: ExecutorConfig):
+        self.config = config
+        self._pool: ThreadPoolExecutor | None = None
+        self._client = None
+        self._cluster = None
+
+    # ------------------------------------------------------------------ choice
+    def backend_for(self, n_tasks: int) -> str:
+        """``inline``, ``threads`` or ``dask`` for a batch of ``n_tasks`` tasks."""
+        cfg = self.config
+        if cfg.remote or cfg.cluster == "local":
+            return "dask"
+        if n_tasks <= 1 or cfg.n_workers <= 1:
+            return "inline"
+        if cfg.cluster == "threads":
+            return "threads"
+        if self._client is not None or n_tasks >= LOCAL_DASK_MIN_RUNS:
+            return "dask"
+        return "threads"
+
+    def describe(self, backend: str) -> str:
+        """A few words for the progress line: where the runs of a batch execute."""
+        cfg = self.config
+        if backend == "inline":
+            return "in this process"
+        if backend == "threads":
+            return f"{cfg.n_workers} threads"
+        if cfg.scheduler:
+            return f"Dask scheduler {cfg.scheduler}"
+        if cfg.cluster in JOBQUEUE:
+            return f"{cfg.cluster.upper()} cluster, {cfg.n_workers} Dask workers"
+        return f"local Dask cluster, {cfg.n_workers} workers"
+
+    # ------------------------------------------------------------------ running
+    def map(
+        self, fn: Callable, tasks: Sequence[tuple], backend: str | None = None
+    ) -> Iterator[tuple[int, object]]:
+        """Call ``fn(*task)`` for every task; yield ``(index, value)`` in finishing order."""
+        backend = backend or self.backend_for(len(tasks))
+        if backend == "inline":
+            for i, args in enumerate(tasks):
+                yield i, fn(*args)
+        elif backend == "threads":
+            yield from self._map_threads(fn, tasks)
+        else:
+            yield from self._map_dask(fn, tasks)
+
+    def _map_threads(self, fn, tasks):
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(
+                max_workers=self.config.n_workers, thread_name_prefix="potatodem-run"
+            )
+        futures = {self._pool.submit(fn, *args): i for i, args in enumerate(tasks)}
+        try:
+            for future in as_completed(futures):
+                yield futures[future], future.result()
+        finally:
+            for future in futures:
+                future.cancel()  # an error or an interrupt: start nothing new
+
+    def _map_dask(self, fn, tasks):
+        from distributed import as_completed as dask_as_completed
+        from distributed.client import FutureCancelledError
+
+        try:
+            from distributed import KilledWorker
+        except ImportError:  # pragma: no cover - older distributed
+            from distributed.scheduler import KilledWorker
+
+        client = self.client()
+        futures = [client.submit(fn, *args, pure=False) for args in tasks]
+        index = {f.key: i for i, f in enumerate(futures)}
+        try:
+            for future in dask_as_completed(futures):
+                try:
+                    value = future.result()
+                except (KilledWorker, FutureCancelledError) as exc:
+                    value = TaskLost(
+                        f"the Dask worker running it died or lost it ({type(exc).__name__}: "
+                        f"{exc}); see the worker's log"
+                    )
+                yield index[future.key], value
+        finally:
+            client.cancel([f for f in futures if not f.done()])
+
+    def client(self):
+        """The Dask client, connecting or starting a cluster on first use."""
+        if self._client is None:
+            self._client = self._start_dask()
+        return self._client
+
+    def _start_dask(self):
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError as exc:  # pragma: no cover - a dependency of potatodem
+            raise ExecutorError(
+                f"Dask is not installed ({exc}): pip install 'dask[distributed]'"
+            ) from None
+        cfg = self.config
+        if cfg.scheduler:
+            try:
+                client = Client(cfg.scheduler, timeout=SCHEDULER_TIMEOUT_S)
+            except (OSError, TimeoutError) as exc:
+                raise ExecutorError(
+                    f"no Dask scheduler reachable at {cfg.scheduler} ({exc})"
+                ) from None
+        elif cfg.cluster in JOBQUEUE:
+            self._cluster = jobqueue_cluster(cfg)
+            self._cluster.scale(n=cfg.n_workers)
+            return Client(self._cluster)  # no worker yet: each prepares in its first task
+        else:
+            self._cluster = LocalCluster(
+                n_workers=cfg.n_workers,
+                threads_per_worker=1,  # one LIGGGHTS process per worker
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+                memory_limit=0,  # the memory is LIGGGHTS's, in a child process
+            )
+            client = Client(self._cluster)
+        client.run(prepare_worker)
+        return client
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+
+def prepare_worker() -> str:
+    """On a Dask worker: import what every run needs (the campaign, the experiments whose
+    extractors come with the specs) and ask LIGGGHTS its version, once, before the first
+    task instead of in it. Returns the version."""
+    import importlib
+    import pkgutil
+
+    import potatodem.experiments
+    from potatodem import engine
+
+    importlib.import_module("potatodem.campaign")
+    for module in pkgutil.iter_modules(potatodem.experiments.__path__):
+        importlib.import_module(f"potatodem.experiments.{module.name}")
+    try:
+        return engine.version()
+    except PotatodemError as exc:  # no LIGGGHTS here: every run will say so
+        return str(exc)
+
+
+def jobqueue_cluster(cfg: ExecutorConfig):
+    """A dask-jobqueue SLURM or PBS cluster (not scaled: no job is submitted yet).
+
+    Each job runs ``cores`` single-threaded Dask workers, one LIGGGHTS process each.
+    """
+    try:
+        import dask.config
+        import dask_jobqueue
+    except ImportError as exc:  # pragma: no cover - a dependency of potatodem
+        raise ExecutorError(f"dask-jobqueue is not installed ({exc})") from None
+    if cfg.cluster_config:
+        # into the process's Dask config: the cluster reads it again for every job it submits
+        dask.config.update(
+            dask.config.config, _read_cluster_config(cfg.cluster_config), priority="new"
+        )
+    section = f"jobqueue.{cfg.cluster}"
+    cores = cfg.cores or dask.config.get(f"{section}.cores", None) or DEFAULT_JOB_CORES
+    memory = cfg.memory or dask.config.get(f"{section}.memory", None) or DEFAULT_JOB_MEMORY
+    options = {"cores": cores, "processes": cores, "memory": memory}
+    for name in ("queue", "walltime", "account"):
+        if getattr(cfg, name) is not None:
+            options[name] = getattr(cfg, name)
+    cls = dask_jobqueue.SLURMCluster if cfg.cluster == "slurm" else dask_jobqueue.PBSCluster
+    try:
+        return cls(**options)
+    except (ValueError, TypeError) as exc:
+        raise ExecutorError(f"cannot set up the {cfg.cluster} cluster: {exc}") from None
+
+
+def _read_cluster_config(path: Path) -> dict:
+    import yaml
+
+    try:
+        loaded = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ExecutorError(f"cannot read cluster config {path}: {exc}") from None
+    if not isinstance(loaded, dict):
+        raise ExecutorError(f"{path}: expected a mapping (jobqueue: slurm: ...)")
+    return loaded
+
+
+# --------------------------------------------------------------------------- the one in force
+_active: Executor | None = None
+
+
+def active() -> Executor | None:
+    """The executor entered with :func:`configure`, if any."""
+    return _active
+
+
+@contextmanager
+def configure(config: ExecutorConfig | None = None, **changes) -> Iterator[Executor]:
+    """Make an executor the one every campaign uses until the block ends, then stop it."""
+    global _active
+    config = replace(config or ExecutorConfig(), **changes)
+    previous, executor = _active, Executor(config)
+    _active = executor
+    try:
+        yield executor
+    finally:
+        _active = previous
+        executor.close()
+
+
+@contextmanager
+def for_batch(workers: int) -> Iterator[Executor]:
+    """The executor in force, or (for a caller that configured none) a temporary one."""
+    if _active is not None:
+        yield _active
+        return
+    executor = Executor(ExecutorConfig(workers=max(1, workers)))
+    try:
+        yield executor
+    finally:
+        executor.close()
