@@ -225,8 +225,11 @@ def test_a_negative_specimen_size_is_one_line_naming_the_cell(tmp_path):
     data = copy_dataset(tmp_path)
     csv = data / "recordings" / "specimens.csv"
     lines = csv.read_text().splitlines()
-    row = next(i for i, line in enumerate(lines) if line and not line.startswith("#")
-               and not line.startswith("specimen_id"))
+    row = next(
+        i
+        for i, line in enumerate(lines)
+        if line and not line.startswith("#") and not line.startswith("specimen_id")
+    )
     cells = lines[row].split(",")
     header = next(line for line in lines if line.startswith("specimen_id")).split(",")
     cells[header.index("width_mm")] = "-" + cells[header.index("width_mm")]
@@ -237,8 +240,9 @@ def test_a_negative_specimen_size_is_one_line_naming_the_cell(tmp_path):
 
 
 def test_shapes_build_writes_eight_clump_files_meeting_the_error_goal(tmp_path):
-    proc = potatodem("shapes", "build", "--preset", "quick", "--json", "--out", str(tmp_path),
-                     timeout=600)
+    proc = potatodem(
+        "shapes", "build", "--preset", "quick", "--json", "--out", str(tmp_path), timeout=600
+    )
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)
     assert len(result["clumps"]) == 8

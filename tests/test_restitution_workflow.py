@@ -16,8 +16,10 @@ class SphereLike:
 
     def run(self, restitutions, height_m):
         self.calls.append([float(e) for e in restitutions])
-        return [SweepPoint(float(e), self.ratio * e**2 * height_m * 1000, f"run{e:.4f}", {})
-                for e in restitutions]
+        return [
+            SweepPoint(float(e), self.ratio * e**2 * height_m * 1000, f"run{e:.4f}", {})
+            for e in restitutions
+        ]
 
 
 def test_a_bracketing_sweep_is_used_as_it_is():

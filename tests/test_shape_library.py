@@ -124,7 +124,10 @@ def test_a_cached_clump_is_the_one_that_was_built(clumps_26, dutch15, cache):
     name = "triple_cut_wedge"
     assert list((cache / "clumps").glob("*.json")), "the build wrote no cache entry"
     again = build_clump(
-        name, specimen_size(dutch15, name)[0], QUICK.clump_spheres, QUICK.clump_grid_points,
+        name,
+        specimen_size(dutch15, name)[0],
+        QUICK.clump_spheres,
+        QUICK.clump_grid_points,
         use_cache=False,
     )
     assert np.array_equal(again.radii_m, clumps_26[name].radii_m)

@@ -49,13 +49,23 @@ def is_cut_face_radius(radius_m: float) -> bool:
 
 
 def _key(name: str, size: PieceSize, n_spheres: int, grid_points: int) -> str:
-    text = json.dumps([ALGORITHM, name, round(size.length_m, 9), round(size.width_m, 9),
-                       round(size.thickness_m, 9), n_spheres, grid_points])
+    text = json.dumps(
+        [
+            ALGORITHM,
+            name,
+            round(size.length_m, 9),
+            round(size.width_m, 9),
+            round(size.thickness_m, 9),
+            n_spheres,
+            grid_points,
+        ]
+    )
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
-def build_clump(name: str, size: PieceSize, n_spheres: int, grid_points: int = 24,
-                use_cache: bool = True) -> Clump:
+def build_clump(
+    name: str, size: PieceSize, n_spheres: int, grid_points: int = 24, use_cache: bool = True
+) -> Clump:
     """The refined clump of subtype ``name`` with ``n_spheres`` spheres, cut faces marked.
 
     ``grid_points``: resolution of the candidate grid of the initial cover.
@@ -64,20 +74,32 @@ def build_clump(name: str, size: PieceSize, n_spheres: int, grid_points: int = 2
     path = cache_dir() / "clumps" / f"{_key(name, size, n_spheres, grid_points)}.json"
     if use_cache and path.exists():
         data = json.loads(path.read_text())
-        return Clump(np.array(data["centres_m"]), np.array(data["radii_m"]),
-                     tuple(data["faces"]), solid)
+        return Clump(
+            np.array(data["centres_m"]), np.array(data["radii_m"]), tuple(data["faces"]), solid
+        )
     cover = fill_with_spheres(solid, n_spheres, grid_points=grid_points)
-    refined = refine_clump(cover, min_radius_m=MIN_RADIUS_FRACTION * cover.min_radius_m,
-                           n_probe=6000, max_iterations=100)
+    refined = refine_clump(
+        cover,
+        min_radius_m=MIN_RADIUS_FRACTION * cover.min_radius_m,
+        n_probe=6000,
+        max_iterations=100,
+    )
     matched = match_mass_properties(refined)
     faces = label_faces(solid, matched.centres_m, matched.radii_m)
     clump = Clump(matched.centres_m, encode_radii(matched.radii_m, faces), faces, solid)
     if use_cache:
         from potatodem.campaign import write_json_atomic
 
-        write_json_atomic(path, {"algorithm": ALGORITHM, "subtype": name,
-                                 "centres_m": clump.centres_m, "radii_m": clump.radii_m,
-                                 "faces": list(faces)})
+        write_json_atomic(
+            path,
+            {
+                "algorithm": ALGORITHM,
+                "subtype": name,
+                "centres_m": clump.centres_m,
+                "radii_m": clump.radii_m,
+                "faces": list(faces),
+            },
+        )
     return clump
 
 
@@ -125,8 +147,9 @@ def _outermost(clump: Clump, points: np.ndarray, normal: np.ndarray) -> np.ndarr
     along = rel @ normal
     across2 = (rel**2).sum(axis=2) - along**2
     inside = across2 < clump.radii_m[None, :] ** 2
-    height = np.where(inside, -along + np.sqrt(np.clip(clump.radii_m**2 - across2, 0, None)),
-                      -np.inf)
+    height = np.where(
+        inside, -along + np.sqrt(np.clip(clump.radii_m**2 - across2, 0, None)), -np.inf
+    )
     best = np.argmax(height, axis=1)
     best[~inside.any(axis=1)] = -1
     return best

@@ -23,10 +23,34 @@ from potatodem.shapes.library import SUBTYPES, PieceSize
 
 SIZE_CLASS_SPREAD = math.sqrt(1.5)
 # LIGGGHTS wants a distinct prime above 10000 as the seed of every template
-TEMPLATE_SEEDS = (15485863, 15485867, 32452843, 32452867, 49979687, 49979693, 67867967,
-                  67867979, 86028121, 86028157, 104395301, 104395303, 122949823, 122949829,
-                  141650939, 141650963, 160481183, 160481219, 179424673, 179424691,
-                  198491317, 198491329, 217645177, 217645199, 236887691, 236887699)
+TEMPLATE_SEEDS = (
+    15485863,
+    15485867,
+    32452843,
+    32452867,
+    49979687,
+    49979693,
+    67867967,
+    67867979,
+    86028121,
+    86028157,
+    104395301,
+    104395303,
+    122949823,
+    122949829,
+    141650939,
+    141650963,
+    160481183,
+    160481219,
+    179424673,
+    179424691,
+    198491317,
+    198491329,
+    217645177,
+    217645199,
+    236887691,
+    236887699,
+)
 
 
 @dataclass(frozen=True)
@@ -64,8 +88,7 @@ class ClumpMix:
         return out
 
     def template_files(self) -> dict[str, str]:
-        return {e.file_name: "\n".join(e.clump.to_template_lines()) + "\n"
-                for e in self.entries}
+        return {e.file_name: "\n".join(e.clump.to_template_lines()) + "\n" for e in self.entries}
 
     def min_radius_m(self) -> float:
         return min(e.clump.min_radius_m for e in self.entries)
@@ -76,8 +99,9 @@ class ClumpMix:
         reach = []
         for e in self.entries:
             com = e.clump.mass_properties(1.0, n=50_000)["clump"]["com_m"]
-            reach.append(float(np.max(np.linalg.norm(e.clump.centres_m - com, axis=1)
-                                      + e.clump.radii_m)))
+            reach.append(
+                float(np.max(np.linalg.norm(e.clump.centres_m - com, axis=1) + e.clump.radii_m))
+            )
         return max(reach)
 
     def deck_context(self, mc_tries: int, distribution_seed: int = 1000003) -> dict:
@@ -85,16 +109,26 @@ class ClumpMix:
         if len(self.entries) > len(TEMPLATE_SEEDS):
             raise ValueError("more templates than seeds")
         templates = [
-            {"fix_id": f"tpl{i + 1}", "seed": TEMPLATE_SEEDS[i], "n_spheres": e.clump.n_spheres,
-             "file": e.file_name, "type": i + 1}
+            {
+                "fix_id": f"tpl{i + 1}",
+                "seed": TEMPLATE_SEEDS[i],
+                "n_spheres": e.clump.n_spheres,
+                "file": e.file_name,
+                "type": i + 1,
+            }
             for i, e in enumerate(self.entries)
         ]
         distribution: list = []
         for t, w in zip(templates, self.mass_fractions(), strict=True):
             distribution += [t["fix_id"], w]
-        return {"templates": templates, "distribution": distribution,
-                "n_templates": len(templates), "density_kg_m3": self.density_kg_m3,
-                "mc_tries": mc_tries, "seed_mix": distribution_seed}
+        return {
+            "templates": templates,
+            "distribution": distribution,
+            "n_templates": len(templates),
+            "density_kg_m3": self.density_kg_m3,
+            "mc_tries": mc_tries,
+            "seed_mix": distribution_seed,
+        }
 
 
 def scaled(clump: Clump, factor: float) -> Clump:
@@ -103,10 +137,16 @@ def scaled(clump: Clump, factor: float) -> Clump:
 
     from potatodem.shapes.solid import CutSolid
 
-    solid = CutSolid(tuple(a * factor for a in clump.solid.semi_axes_m),
-                     tuple(_replace(c, offset_m=c.offset_m * factor) for c in clump.solid.cuts))
-    return Clump(clump.centres_m * factor, encode_radii(clump.radii_m * factor, clump.faces),
-                 clump.faces, solid)
+    solid = CutSolid(
+        tuple(a * factor for a in clump.solid.semi_axes_m),
+        tuple(_replace(c, offset_m=c.offset_m * factor) for c in clump.solid.cuts),
+    )
+    return Clump(
+        clump.centres_m * factor,
+        encode_radii(clump.radii_m * factor, clump.faces),
+        clump.faces,
+        solid,
+    )
 
 
 def build_mix(
@@ -124,8 +164,9 @@ def build_mix(
         share = proportions.get(subtype, 0.0) / total
         if share <= 0:
             continue
-        base = build_clump(subtype, sizes[subtype], preset.clump_spheres,
-                           grid_points=preset.clump_grid_points)
+        base = build_clump(
+            subtype, sizes[subtype], preset.clump_spheres, grid_points=preset.clump_grid_points
+        )
         cv = size_cv.get(subtype, 0.0)
         offsets = [0.0] if size_classes == 1 or cv <= 0 else np.linspace(-1, 1, size_classes)
         for offset in offsets:
@@ -147,8 +188,12 @@ def mix_from_dataset(dataset, preset: Preset, size_classes: int = 3) -> ClumpMix
     if "specimens" in dataset.recordings:
         table = measure_intrinsic(dataset)["subtypes"]
         proportions = {row["specimen"]: row["proportion"] for row in table}
-        size_cv = {row["specimen"]: row["mass_g"]["sd"] / row["mass_g"]["mean"] / 3.0
-                   if row["mass_g"]["n"] > 1 else 0.0 for row in table}
+        size_cv = {
+            row["specimen"]: row["mass_g"]["sd"] / row["mass_g"]["mean"] / 3.0
+            if row["mass_g"]["n"] > 1
+            else 0.0
+            for row in table
+        }
     else:
         counts = dataset.recording("specimen_classes").table
         proportions = {}

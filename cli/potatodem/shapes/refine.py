@@ -110,10 +110,9 @@ def refine_clump(
         r = uniform - com
         r2 = (r**2).sum(axis=1)
         d_inertia_d_occ = cell * (r2[:, None] - r**2)  # diagonal of the point's contribution
-        d_pen = (
-            weight_volume * 2 * vol_err * cell / vol_s
-            + weight_inertia * 2 * (inertia_err / inertia_s * d_inertia_d_occ).sum(axis=1)
-        )
+        d_pen = weight_volume * 2 * vol_err * cell / vol_s + weight_inertia * 2 * (
+            inertia_err / inertia_s * d_inertia_d_occ
+        ).sum(axis=1)
         d_occ_u = d_pen * occ_u * (1 - occ_u) / tau
         d_soft[: len(uniform)] += d_occ_u
 
@@ -124,15 +123,18 @@ def refine_clump(
 
     x0 = np.concatenate([clump.centres_m.ravel(), clump.radii_m]) / scale
     bounds = [(None, None)] * (3 * n) + [(min_radius_m / scale, None)] * n
-    best = optimize.minimize(loss, x0, jac=True, method="L-BFGS-B", bounds=bounds,
-                             options={"maxiter": max_iterations})
+    best = optimize.minimize(
+        loss, x0, jac=True, method="L-BFGS-B", bounds=bounds, options={"maxiter": max_iterations}
+    )
     centres, radii = unpack(best.x)
-    return Clump(centres_m=centres, radii_m=radii, faces=label_faces(solid, centres, radii),
-                 solid=solid)
+    return Clump(
+        centres_m=centres, radii_m=radii, faces=label_faces(solid, centres, radii), solid=solid
+    )
 
 
-def label_faces(solid: CutSolid, centres: np.ndarray, radii: np.ndarray,
-                n_surface: int = 400) -> tuple[str, ...]:
+def label_faces(
+    solid: CutSolid, centres: np.ndarray, radii: np.ndarray, n_surface: int = 400
+) -> tuple[str, ...]:
     """``"cut"`` for spheres that make up the cut faces, ``"skin"`` for the others.
 
     Each sphere's exposed surface (the part not inside another sphere) is sampled; an
@@ -148,7 +150,8 @@ def label_faces(solid: CutSolid, centres: np.ndarray, radii: np.ndarray,
     polar = np.arccos(1 - 2 * i / n_surface)
     azimuth = np.pi * (1 + 5**0.5) * i
     unit = np.column_stack(
-        [np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)])
+        [np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)]
+    )
     tree = solid.skin_tree(20_000)
     cut_area = np.zeros(len(radii))
     skin_area = np.zeros(len(radii))
@@ -160,19 +163,26 @@ def label_faces(solid: CutSolid, centres: np.ndarray, radii: np.ndarray,
         if len(exposed) == 0:
             continue
         to_skin, _ = tree.query(exposed)
-        to_cut = np.min([np.abs(cut.offset_m - exposed @ cut.unit_normal())
-                         for cut in solid.cuts], axis=0)
+        to_cut = np.min(
+            [np.abs(cut.offset_m - exposed @ cut.unit_normal()) for cut in solid.cuts], axis=0
+        )
         patch = 4 * np.pi * r**2 / n_surface
         cut_area[k] = patch * (to_cut < to_skin).sum()
         skin_area[k] = patch * (to_cut >= to_skin).sum()
     cut_share = cut_area / max(cut_area.sum(), 1e-30)
     skin_share = skin_area / max(skin_area.sum(), 1e-30)
-    return tuple(CUT_FACE if cs > ss else SKIN for cs, ss in zip(cut_share, skin_share,
-                                                                   strict=True))
+    return tuple(
+        CUT_FACE if cs > ss else SKIN for cs, ss in zip(cut_share, skin_share, strict=True)
+    )
 
 
-def match_mass_properties(clump: Clump, density_kg_m3: float = 1000.0, n: int = 300_000,
-                          iterations: int = 4, seed: int = 5) -> Clump:
+def match_mass_properties(
+    clump: Clump,
+    density_kg_m3: float = 1000.0,
+    n: int = 300_000,
+    iterations: int = 4,
+    seed: int = 5,
+) -> Clump:
     """Scale radii (k) and the centres' spread about the centre of mass (s) so that the
     hard union's volume and mean principal inertia equal the solid's.
 
@@ -211,5 +221,9 @@ def match_mass_properties(clump: Clump, density_kg_m3: float = 1000.0, n: int = 
         volume, com, inertia = props(centres, radii)
         s = np.sqrt((inertia_s.mean() / vol_s) / (inertia.mean() / volume))
         centres = com + (centres - com) * s
-    return Clump(centres_m=centres, radii_m=radii,
-                 faces=label_faces(clump.solid, centres, radii), solid=clump.solid)
+    return Clump(
+        centres_m=centres,
+        radii_m=radii,
+        faces=label_faces(clump.solid, centres, radii),
+        solid=clump.solid,
+    )

@@ -23,16 +23,20 @@ def specimen_size(dataset, specimen: str) -> tuple[PieceSize, str]:
             dims = [overrides[f"{key}.{k}"] for k in ("length_mm", "width_mm", "thickness_mm")]
             source = f"mean of the specimens table ({dataset.recording('specimens').path.name})"
             return PieceSize(*(float(d) / 1000.0 for d in dims)), source
-    dims = [float(dataset.get(f"specimens.{specimen}.{k}"))
-            for k in ("length_mm", "width_mm", "thickness_mm")]
+    dims = [
+        float(dataset.get(f"specimens.{specimen}.{k}"))
+        for k in ("length_mm", "width_mm", "thickness_mm")
+    ]
     return PieceSize(*(d / 1000.0 for d in dims)), f"dataset.toml [specimens.{specimen}]"
 
 
 def _size_assumed(dataset, specimen: str, source: str) -> bool:
     if source.startswith("mean of the specimens table"):
         return dataset.is_assumed("tests.specimens.recording")
-    return any(dataset.is_assumed(f"specimens.{specimen}.{k}")
-               for k in ("length_mm", "width_mm", "thickness_mm"))
+    return any(
+        dataset.is_assumed(f"specimens.{specimen}.{k}")
+        for k in ("length_mm", "width_mm", "thickness_mm")
+    )
 
 
 def clump_for_specimen(dataset, specimen: str, preset: Preset) -> tuple[Clump, dict]:
@@ -48,8 +52,11 @@ def clump_for_specimen(dataset, specimen: str, preset: Preset) -> tuple[Clump, d
     props = clump.mass_properties(density)
     info = {
         "specimen": specimen,
-        "dimensions_mm": {"length": size.length_m * 1000, "width": size.width_m * 1000,
-                          "thickness": size.thickness_m * 1000},
+        "dimensions_mm": {
+            "length": size.length_m * 1000,
+            "width": size.width_m * 1000,
+            "thickness": size.thickness_m * 1000,
+        },
         "dimensions_source": source,
         "dimensions_assumed": _size_assumed(dataset, specimen, source),
         **accuracy.to_dict(),
@@ -67,7 +74,7 @@ def material_card_text(
         f"# {title}",
         f"# written by potatodem {__version__} for {engine.version()}",
         "# atom types: 1 potato skin, 2 steel, 3 potato flesh (cut faces); matrices are "
-             "row-major over (potato, steel, flesh)",
+        "row-major over (potato, steel, flesh)",
     ]
     for name, value, how in calibrated:
         lines.append(f"# calibrated: {name} = {value:.4f} ({how})")

@@ -337,8 +337,11 @@ def restitution_trend(rows: list[dict]) -> dict:
     heights = np.array([r["release_height_mm"] for r in rows])
     measured = np.sqrt(np.array([r["measured_rebound_mm"] for r in rows]) / heights)
     simulated = np.array([r["apparent_restitution"] for r in rows])
-    out = {"release_height_mm": heights.tolist(), "measured_apparent_e": measured.tolist(),
-           "simulated_apparent_e": simulated.tolist()}
+    out = {
+        "release_height_mm": heights.tolist(),
+        "measured_apparent_e": measured.tolist(),
+        "simulated_apparent_e": simulated.tolist(),
+    }
     if len(rows) < 2:
         return out
     slope_m = float(np.polyfit(heights, measured, 1)[0]) * 100
