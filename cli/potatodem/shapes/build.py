@@ -133,18 +133,20 @@ def face_coverage(clump: Clump, n: int = 4000, seed: int = 8) -> dict:
     skin = skin[solid.contains(skin * (1 - 1e-6))]
     normals = skin / a**2
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    hits = 0
-    for p, nrm in zip(skin, normals, strict=True):
-        owner = _outermost(clump, p[None, :], nrm)[0]
-        hits += owner >= 0 and clump.faces[owner] == SKIN
+    owner = _outermost(clump, skin, normals)
+    hits = sum(1 for i in owner if i >= 0 and clump.faces[i] == SKIN)
     out["skin_share_by_skin_spheres"] = hits / len(skin) if len(skin) else None
     return out
 
 
 def _outermost(clump: Clump, points: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """Index of the sphere reaching furthest along ``normal`` above each point (-1: none)."""
+    """Index of the sphere reaching furthest along ``normal`` above each point (-1: none).
+
+    ``normal`` is one direction for all points (3,) or one per point (N, 3).
+    """
+    normals = np.broadcast_to(normal, points.shape)
     rel = points[:, None, :] - clump.centres_m[None, :, :]
-    along = rel @ normal
+    along = np.einsum("nkj,nj->nk", rel, normals)
     across2 = (rel**2).sum(axis=2) - along**2
     inside = across2 < clump.radii_m[None, :] ** 2
     height = np.where(
