@@ -81,3 +81,32 @@ def material_card_text(
     lines.append("# other values: the dataset's [contact] table (see its assumptions)")
     body = engine.render("partials/materials.j2", card.deck_context())
     return "\n".join(lines) + "\n" + body
+
+
+def run_provenance(outcomes, store) -> dict:
+    """The ``runs`` and ``engine`` entries of a calibration result.
+
+    A run used twice in one command counts once, as ``reused`` only if this command did
+    not compute it; LIGGGHTS process time counts only the runs computed here.
+    """
+    unique = {}
+    for o in outcomes:  # the first use of a run says whether this invocation ran it
+        unique.setdefault(o.run_dir.name, o)
+    return {
+        "runs": {
+            "count": len(unique),
+            "reused": sum(1 for o in unique.values() if o.reused),
+            "hashes": sorted(unique),
+            "store": str(store.root),
+        },
+        "engine": {
+            "liggghts_version": engine.version(),
+            "loop_time_s": sum(o.result["engine"]["loop_time_s"] for o in unique.values()),
+            "process_wall_time_s": sum(
+                o.result["engine"]["wall_time_s"] for o in unique.values() if not o.reused
+            ),
+            "warnings": sorted(
+                {w for o in unique.values() for w in o.result["engine"]["warnings"]}
+            ),
+        },
+    }

@@ -67,7 +67,7 @@ from potatodem.materials import MaterialCard, card_from_dataset, check_range
 from potatodem.presets import Preset
 from potatodem.report_text import _render
 from potatodem.shapes import Clump
-from potatodem.workflows.common import clump_for_specimen, material_card_text
+from potatodem.workflows.common import clump_for_specimen, material_card_text, run_provenance
 
 RESTITUTION_RESULT = Path("restitution-tuber-steel") / "result.json"
 # the plate contact of the incline (see the module docstring)
@@ -706,14 +706,12 @@ def calibrate_friction(
             single_contact_coefficient=measured.coefficient * settled_height_m / radius,
         )
 
-    unique = {}
-    for o in campaign.outcomes:  # the first use of a run says whether this invocation ran it
-        unique.setdefault(o.run_dir.name, o)
-    loop_s = sum(o.result["engine"]["loop_time_s"] for o in unique.values())
-    engine_wall_s = sum(o.result["engine"]["wall_time_s"] for o in unique.values() if not o.reused)
-    warnings = sorted({w for o in unique.values() for w in o.result["engine"]["warnings"]})
+    provenance = run_provenance(campaign.outcomes, store)
+    warnings = provenance["engine"]["warnings"]
     if BARE_WARNING in warnings:  # the text of this multi-line warning is on the next line
-        warnings = [w for w in warnings if w != BARE_WARNING] + [WHITELIST_WARNING]
+        provenance["engine"]["warnings"] = [w for w in warnings if w != BARE_WARNING] + [
+            WHITELIST_WARNING
+        ]
     study_value = float(dataset.get(f"contact.potato_steel_{setup.pair_property}"))
     result = {
         "calibration": f"{mode} friction",
@@ -817,18 +815,7 @@ def calibrate_friction(
             if k.startswith(("material", f"specimens.{specimen}", "tests.incline"))
         )
         + ["measured incline sd (missing in the study): replicate scatter used instead"],
-        "runs": {
-            "count": len(unique),
-            "reused": sum(1 for o in unique.values() if o.reused),
-            "hashes": sorted(unique),
-            "store": str(store.root),
-        },
-        "engine": {
-            "liggghts_version": engine.version(),
-            "loop_time_s": loop_s,
-            "process_wall_time_s": engine_wall_s,
-            "warnings": warnings,
-        },
+        **provenance,
         "tool": {"potatodem_version": __version__, "wall_time_s": time.perf_counter() - started},
     }
     calibrated_card = base.with_pair(setup.pair_property, "potato", "steel", value)

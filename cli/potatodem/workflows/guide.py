@@ -27,7 +27,7 @@ from potatodem.experiments import guide
 from potatodem.fitting.regression import PolynomialFit
 from potatodem.materials import card_from_dataset, check_range
 from potatodem.presets import Preset
-from potatodem.workflows.common import material_card_text
+from potatodem.workflows.common import material_card_text, run_provenance
 from potatodem.workflows.restitution import RESTITUTION_LIMITS
 
 TEST = "pendulum"
@@ -517,9 +517,7 @@ def calibrate_tuber_tuber(
     confirmation = next(r for r in rows if math.isclose(r["release_height_mm"], height_mm))
     verdict["simulated_momentum_ratio"] = confirmation["simulated_momentum_ratio"]
 
-    unique = {}
-    for o in campaign.outcomes:  # the first use of a run says whether this invocation ran it
-        unique.setdefault(o.run_dir.name, o)
+    provenance = run_provenance(campaign.outcomes, store)
     study_release = float(dataset.get(f"tests.{TEST}.simulated_release_height_mm", height_mm))
     result = {
         "calibration": "restitution",
@@ -580,22 +578,7 @@ def calibrate_tuber_tuber(
         "assumptions": sorted(
             k for k in dataset.assumptions if k.startswith(("material", f"tests.{TEST}"))
         ),
-        "runs": {
-            "count": len(unique),
-            "reused": sum(1 for o in unique.values() if o.reused),
-            "hashes": sorted(unique),
-            "store": str(store.root),
-        },
-        "engine": {
-            "liggghts_version": engine.version(),
-            "loop_time_s": sum(o.result["engine"]["loop_time_s"] for o in unique.values()),
-            "process_wall_time_s": sum(
-                o.result["engine"]["wall_time_s"] for o in unique.values() if not o.reused
-            ),
-            "warnings": sorted(
-                {w for o in unique.values() for w in o.result["engine"]["warnings"]}
-            ),
-        },
+        **provenance,
         "tool": {"potatodem_version": __version__, "wall_time_s": time.perf_counter() - started},
     }
     write_outputs(

@@ -21,7 +21,7 @@ from potatodem.experiments import drop
 from potatodem.fitting.regression import PolynomialFit
 from potatodem.materials import card_from_dataset, check_range
 from potatodem.presets import Preset
-from potatodem.workflows.common import clump_for_specimen, material_card_text
+from potatodem.workflows.common import clump_for_specimen, material_card_text, run_provenance
 
 # LIGGGHTS accepts 0.05 < e <= 1; a sweep is widened no further than this.
 RESTITUTION_LIMITS = (0.06, 1.0)
@@ -256,13 +256,7 @@ def calibrate_tuber_steel(
     validation = [r for r in rows if not math.isclose(r["release_height_mm"], height_mm)]
     trend = restitution_trend(rows)
 
-    outcomes = campaign.outcomes
-    unique = {}
-    for o in outcomes:  # the first use of a run says whether this invocation ran it
-        unique.setdefault(o.run_dir.name, o)
-    loop_s = sum(o.result["engine"]["loop_time_s"] for o in unique.values())
-    engine_wall_s = sum(o.result["engine"]["wall_time_s"] for o in unique.values() if not o.reused)
-    warnings = sorted({w for o in unique.values() for w in o.result["engine"]["warnings"]})
+    provenance = run_provenance(campaign.outcomes, store)
     study_value = float(dataset.get("contact.potato_steel_restitution"))
     result = {
         "calibration": "restitution",
@@ -310,18 +304,7 @@ def calibrate_tuber_steel(
             for k in dataset.assumptions
             if k.startswith(("material", f"specimens.{specimen}", "tests.drop"))
         ),
-        "runs": {
-            "count": len(unique),
-            "reused": sum(1 for o in unique.values() if o.reused),
-            "hashes": sorted(unique),
-            "store": str(store.root),
-        },
-        "engine": {
-            "liggghts_version": engine.version(),
-            "loop_time_s": loop_s,
-            "process_wall_time_s": engine_wall_s,
-            "warnings": warnings,
-        },
+        **provenance,
         "tool": {"potatodem_version": __version__, "wall_time_s": time.perf_counter() - started},
     }
     write_outputs(result, calibrated_card, out_dir)
