@@ -228,6 +228,15 @@ def _preset_option(f):
     )(f)
 
 
+def _points_option(f):
+    return click.option(
+        "--points",
+        type=click.IntRange(3, 50),
+        default=None,
+        help="Sweep points [default: from the preset].",
+    )(f)
+
+
 @main.command("measure")
 @click.argument("dataset", default="dutch15")
 @_out_option
@@ -314,20 +323,8 @@ def calibrate():
     help="Contact pair: tuber-steel from the drop test, tuber-tuber from the pendulum "
     "(two spheres in a semicircular guide).",
 )
-@click.option(
-    "--dataset",
-    "dataset_name",
-    default="dutch15",
-    show_default=True,
-    help="Bundled dataset name or dataset directory.",
-)
-@click.option(
-    "--preset",
-    type=click.Choice(list(PRESETS)),
-    default="quick",
-    show_default=True,
-    help="Fidelity: clump resolution, sweep size, output rate.",
-)
+@_dataset_option
+@_preset_option
 @click.option(
     "--range",
     "sweep_range",
@@ -337,12 +334,7 @@ def calibrate():
     help="Swept restitution range [default: the dataset's: 0.684-0.726 for the drop, "
     "0.74-0.83 for the guide]; widened automatically if it misses the measurement.",
 )
-@click.option(
-    "--points",
-    type=click.IntRange(3, 50),
-    default=None,
-    help="Sweep points [default: from the preset].",
-)
+@_points_option
 @click.option(
     "--height",
     "height_mm",
@@ -351,12 +343,7 @@ def calibrate():
     help="Calibration release height in mm [default: the dataset's: 350 for the drop, "
     "100 for the guide].",
 )
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Results folder [default: potatodem-results/<dataset>].",
-)
+@_out_option
 @_campaign_options
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
 def calibrate_restitution(
@@ -409,12 +396,7 @@ def calibrate_restitution(
     help="Swept coefficient range [default: the dataset's]; widened automatically "
     "if it misses the measured angle.",
 )
-@click.option(
-    "--points",
-    type=click.IntRange(3, 50),
-    default=None,
-    help="Sweep points [default: from the preset].",
-)
+@_points_option
 @_out_option
 @_campaign_options
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
