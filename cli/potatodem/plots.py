@@ -310,3 +310,28 @@ def friction_trace_panel(ax, result: dict) -> None:
         inset.set_xlabel("plane angle (°)", fontsize=6)
         inset.set_ylabel("moved (mm)", fontsize=6)
         inset.tick_params(labelsize=6)
+
+
+def pareto_plot(effects, path: Path) -> None:
+    """Pareto chart of the standardized effects |t| of a screen, largest first, coloured by
+    sign, with the two-sided t limits at 0.05 and 0.01 on the error df.
+
+    ``effects``: a ``ScreeningResult`` or its ``effects`` table (columns ``t``; attrs
+    ``error_df``).
+    """
+    from scipy import stats
+
+    table = getattr(effects, "effects", effects)
+    error_df = table.attrs["error_df"]
+    order = table["t"].abs().sort_values()
+    fig, ax = plt.subplots(figsize=(6.4, 0.45 * len(order) + 1.6))
+    colours = ["C3" if table.loc[name, "t"] > 0 else "C0" for name in order.index]
+    ax.barh(list(order.index), order.to_numpy(), color=colours)
+    for alpha, style in ((0.05, "--"), (0.01, ":")):
+        limit = stats.t.ppf(1.0 - alpha / 2.0, error_df)
+        ax.axvline(limit, color="k", linestyle=style, label=f"t limit, p = {alpha:g} ({limit:.3g})")
+    ax.bar_label(ax.containers[0], fmt="%.2f", padding=2, fontsize=8)
+    ax.set_xlabel(f"standardized effect |t| (error df = {error_df})")
+    ax.set_title("Pareto chart of main effects (red: positive, blue: negative)")
+    ax.legend(loc="lower right", fontsize=8)
+    _save(fig, path)
