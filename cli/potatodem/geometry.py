@@ -119,3 +119,44 @@ def box_walls(size_x_m: float, size_y_m: float, height_m: float, z_m: float = 0.
         # anticlockwise corners and this winding give normals toward the z axis
         triangles += [(a, b + 4, b), (a, a + 4, b + 4)]
     return meshio.Mesh(points, [("triangle", np.array(triangles))])
+
+
+def bottomless_cylinder(
+    inner_diameter_m: float,
+    height_m: float,
+    z_m: float = 0.0,
+    n_around: int = 36,
+    max_aspect: float = 4.0,
+) -> meshio.Mesh:
+    """A vertical tube about the z axis from ``z_m`` to ``z_m + height_m``, open at both ends.
+
+    The cross-section is a regular ``n_around``-gon whose *inscribed* circle has
+    ``inner_diameter_m`` (every face lies at the inner radius); along the height the wall
+    is cut into rings so that no quad is more than ``max_aspect`` times taller than wide.
+    Each quad is two triangles, normals pointing into the tube: ``2 n_around n_rings``
+    triangles (a 300 x 550 mm tube with the defaults: 36 x 6 rings, 432 triangles).
+    """
+    if min(inner_diameter_m, height_m) <= 0:
+        raise ValueError("a cylinder needs a positive diameter and height")
+    if n_around < 3:
+        raise ValueError("a cylinder needs at least 3 faces around")
+    vertex_radius = inner_diameter_m / 2.0 / np.cos(np.pi / n_around)
+    side = 2.0 * vertex_radius * np.sin(np.pi / n_around)
+    n_rings = max(1, int(np.ceil(height_m / (max_aspect * side))))
+    angles = np.arange(n_around) * 2.0 * np.pi / n_around
+    levels = z_m + np.linspace(0.0, height_m, n_rings + 1)
+    points = np.array(
+        [(vertex_radius * np.cos(a), vertex_radius * np.sin(a), z) for z in levels for a in angles]
+    )
+
+    def index(k, j):
+        return k * n_around + j % n_around
+
+    triangles = []
+    for k in range(n_rings):
+        for j in range(n_around):
+            a, b = index(k, j), index(k, j + 1)
+            c, d = index(k + 1, j + 1), index(k + 1, j)
+            # anticlockwise seen from above: (a, c, b) winds with the normal toward the axis
+            triangles += [(a, c, b), (a, d, c)]
+    return meshio.Mesh(points, [("triangle", np.array(triangles))])

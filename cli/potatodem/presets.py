@@ -21,6 +21,9 @@ class Preset:
     time_step_fraction: float  # of the Rayleigh time step
     output_interval_s: float  # sampling of body trajectories
     replicates: int  # repeats of a stochastic virtual test (seeds, orientations) per condition
+    # repose test: cylinder diameter and height as a fraction of the study's (300 x 550 mm);
+    # the clump count scales with the cylinder's volume (the cube), the tubers keep their size
+    repose_scale: float = 1.0
 
 
 PRESETS = {
@@ -33,6 +36,7 @@ PRESETS = {
         time_step_fraction=0.20,
         output_interval_s=0.002,
         replicates=2,
+        repose_scale=0.35,
     ),
     "quick": Preset(
         name="quick",
@@ -43,6 +47,7 @@ PRESETS = {
         time_step_fraction=0.20,
         output_interval_s=0.001,
         replicates=3,
+        repose_scale=0.6,
     ),
     "paper": Preset(
         name="paper",
@@ -53,6 +58,7 @@ PRESETS = {
         time_step_fraction=0.20,
         output_interval_s=0.0005,
         replicates=5,
+        repose_scale=1.0,
     ),
 }
 

@@ -1,0 +1,148 @@
+"""The repose deck: a bottomless cylinder on a plate, filled, lifted; and a smoke run."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+from helpers import study_card
+from potatodem import engine, geometry
+from potatodem.campaign import RunStore
+from potatodem.datasets import load_dataset
+from potatodem.errors import PotatodemError
+from potatodem.experiments import repose
+from potatodem.materials import card_from_dataset
+from potatodem.presets import PRESETS, get_preset
+from potatodem.shapes import fill_with_spheres, single_cut_normal
+from potatodem.shapes.build import encode_radii
+from potatodem.shapes.clump import Clump
+from potatodem.shapes.mix import ClumpMix, MixEntry, mix_from_dataset, scaled
+
+SMOKE = get_preset("smoke")
+
+
+@pytest.fixture(scope="module")
+def small_mix() -> ClumpMix:
+    """A 50 x 40 x 28 mm half tuber of 10 spheres (70 % of the number) and the same at 0.72."""
+    cover = fill_with_spheres(single_cut_normal(0.05, 0.04, 0.028), 10, grid_points=12)
+    clump = Clump(
+        cover.centres_m, encode_radii(cover.radii_m, cover.faces), cover.faces, cover.solid
+    )
+    entries = (
+        MixEntry("single_cut_normal", 1.0, 0.7, clump),
+        MixEntry("single_cut_normal", 0.72, 0.3, scaled(clump, 0.72)),
+    )
+    return ClumpMix(entries, 1200.0)
+
+
+def test_the_cylinder_mesh_is_an_open_tube_with_inward_normals():
+    mesh = geometry.bottomless_cylinder(0.3, 0.55)
+    points, tri = mesh.points, mesh.cells[0].data
+    assert len(tri) < 1000
+    normal = np.cross(points[tri[:, 1]] - points[tri[:, 0]], points[tri[:, 2]] - points[tri[:, 0]])
+    centre = points[tri].mean(axis=1)
+    assert (np.einsum("ij,ij->i", normal, -centre * [1, 1, 0]) > 0).all()
+    assert np.allclose(normal[:, 2], 0.0)  # no floor, no lid
+    assert points[:, 2].min() == 0.0 and points[:, 2].max() == pytest.approx(0.55)
+    # every face at the inner radius: the face's distance from the axis along its normal
+    unit = normal / np.linalg.norm(normal, axis=1)[:, None]
+    assert np.allclose(-np.einsum("ij,ij->i", unit, centre), 0.15)
+    assert geometry.stl_text(mesh).startswith("solid")
+
+
+def test_the_preset_scales_cylinder_plate_and_count_together():
+    assert {p.repose_scale for p in PRESETS.values()} == {0.35, 0.6, 1.0}
+    paper = repose.ReposeGeometry.from_preset(get_preset("paper"))
+    assert (paper.inner_diameter_m, paper.height_m, paper.plate_size_m) == (0.3, 0.55, 1.0)
+    assert paper.n_clumps == 1000 and paper.lift_speed_m_s == 0.05
+    smoke = repose.ReposeGeometry.from_preset(SMOKE)
+    assert smoke.inner_diameter_m == pytest.approx(0.35 * 0.3)
+    assert smoke.height_m == pytest.approx(0.35 * 0.55)
+    assert smoke.n_clumps == round(1000 * 0.35**3)
+
+
+def test_the_deck_fills_settles_lifts_and_settles_again(small_mix):
+    g = repose.ReposeGeometry.from_preset(SMOKE)
+    spec = repose.repose_spec(study_card(), small_mix, g, SMOKE, "deck")
+    deck = spec.deck
+    ins = re.search(r"fix  ins all insert/rate/region .*", deck).group(0)
+    assert f"nparticles {g.n_clumps} " in ins and "all_in yes" in ins
+    assert "orientation random" in ins and "region fill" in ins
+    assert "fix  cyl all mesh/surface file cylinder.stl type 2" in deck
+    assert "fix  plate all mesh/surface file plate.stl type 2" in deck
+    assert "meshes plate cyl" in deck
+    assert "move/mesh mesh cyl linear 0 0 0.05" in deck
+    order = [
+        deck.index("label fill"),
+        deck.index("set group flesh type 3"),
+        deck.index("unfix ins"),
+        deck.index("label settle_fill"),
+        deck.index("fix  lift all move/mesh"),
+        deck.index("label settle_pile"),
+        deck.index("dump bodies all local"),
+    ]
+    assert order == sorted(order)
+    # the fill region lies inside the cylinder, the box holds the lifted cylinder
+    region = re.search(r"region fill cylinder z 0 0 (\S+) (\S+) (\S+)", deck)
+    assert float(region.group(1)) < g.inner_diameter_m / 2
+    assert float(region.group(3)) < g.height_m
+    box = [
+        float(v) for v in re.search(r"region +domain block (.*) units box", deck).group(1).split()
+    ]
+    assert box[5] > 2 * g.height_m
+    # the time step resolves an impact from the top of the fill region
+    fall = np.sqrt(2 * float(region.group(3)) / repose.GRAVITY_M_S2)
+    expected = study_card().time_step(
+        small_mix.min_radius_m(), SMOKE.time_step_fraction, impact_speed_m_s=9.81 * fall
+    )
+    assert spec.parameters["time_step_s"] == pytest.approx(expected)
+    assert "tuber diameters across" in spec.parameters["scaled"]
+    manifest = json.loads(spec.inputs[repose.MANIFEST])
+    assert manifest["n_clumps"] == g.n_clumps
+    assert set(small_mix.template_files()) <= set(spec.inputs)
+    assert len(geometry.read_stl(spec.inputs["cylinder.stl"]).cells[0].data) > 0
+
+
+def test_a_cylinder_narrower_than_a_clump_is_refused(small_mix):
+    g = repose.ReposeGeometry(0.1, 0.04, 0.2, 0.3, 0.05, 5)
+    with pytest.raises(PotatodemError, match="too narrow"):
+        repose.repose_spec(study_card(), small_mix, g, SMOKE, "narrow")
+
+
+def test_phase_lines_are_read_from_the_log_not_the_echo():
+    log = 'print "PHASE filled ${t} ${inserted}"\nPHASE filled 1.5 40\n'
+    assert repose._phases(log) == {"filled": [1.5, 40.0]}
+
+
+@pytest.fixture(scope="module")
+def smoke_repose(tmp_path_factory):
+    """The smoke repose run with the dutch15 mix and contact card (about 20 s of LIGGGHTS)."""
+    dutch15 = load_dataset("dutch15")
+    mix = mix_from_dataset(dutch15, SMOKE)
+    g = repose.ReposeGeometry.from_preset(SMOKE, dutch15)
+    spec = repose.repose_spec(card_from_dataset(dutch15), mix, g, SMOKE, "smoke repose")
+    store = RunStore(tmp_path_factory.mktemp("repose"))
+    return g, store.run(spec)
+
+
+@pytest.mark.liggghts
+def test_a_smoke_repose_run_leaves_a_pile_on_the_plate(smoke_repose):
+    g, outcome = smoke_repose
+    out = outcome.result["observables"]
+    assert out["n_inserted"] >= 0.5 * g.n_clumps
+    assert out["n_kept"] >= 0.95 * out["n_inserted"]
+    assert out["column_settled"] and out["pile_settled"]
+    assert out["lift_m"] > out["pile_top_m"]
+    # the pile spread beyond the cylinder's footprint
+    assert out["bodies_outside_cylinder"] > 0.2 * out["n_kept"]
+    assert out["pile_reach_m"] > g.inner_diameter_m / 2 + 0.02
+    assert len(out["xcm_m"]) == out["n_kept"]
+    assert len(out["sphere_top_m"]) == out["n_spheres"]
+    assert np.isfinite(out["angle_deg"]) and 0.0 < out["angle"]["sd_deg"]
+    assert out["times_s"]["lifted"] > out["times_s"]["lift_start"]
+    assert len(engine.parse_print(outcome.run_dir / "lift.txt")) > 0
+
+
+@pytest.mark.liggghts
