@@ -143,6 +143,3 @@ def test_a_smoke_repose_run_leaves_a_pile_on_the_plate(smoke_repose):
     assert np.isfinite(out["angle_deg"]) and 0.0 < out["angle"]["sd_deg"]
     assert out["times_s"]["lifted"] > out["times_s"]["lift_start"]
     assert len(engine.parse_print(outcome.run_dir / "lift.txt")) > 0
-
-
-@pytest.mark.liggghts
