@@ -34,3 +34,20 @@ def one_sphere(radius_m: float) -> Clump:
         faces=("skin",),
         solid=CutSolid((radius_m, radius_m, radius_m)),
     )
+
+
+def two_template_mix():
+    """A 50 x 40 x 28 mm half tuber of 10 spheres (70 % of the number) and the same at 0.72."""
+    from potatodem.shapes import fill_with_spheres, single_cut_normal
+    from potatodem.shapes.build import encode_radii
+    from potatodem.shapes.mix import ClumpMix, MixEntry, scaled
+
+    cover = fill_with_spheres(single_cut_normal(0.05, 0.04, 0.028), 10, grid_points=12)
+    clump = Clump(
+        cover.centres_m, encode_radii(cover.radii_m, cover.faces), cover.faces, cover.solid
+    )
+    entries = (
+        MixEntry("single_cut_normal", 1.0, 0.7, clump),
+        MixEntry("single_cut_normal", 0.72, 0.3, scaled(clump, 0.72)),
+    )
+    return ClumpMix(entries, 1200.0)

@@ -65,14 +65,14 @@ def test_an_unknown_dataset_lists_the_bundled_ones():
     assert_one_line_error(proc, "dutch15")
 
 
-def test_a_dataset_name_carrying_a_shell_command_never_reaches_liggghts(tmp_path):
+def calibrate_with_shell_command(tmp_path, key: str, value: str, victim: Path):
+    """Calibrate a copy of the bundled dataset whose ``key = value`` carries a shell command."""
     data = copy_dataset(tmp_path)
-    victim = tmp_path / "pwned"
     toml = data / "dataset.toml"
     toml.write_text(
-        toml.read_text().replace('name = "dutch15"', f'name = "dutch15\\nshell touch {victim}"')
+        toml.read_text().replace(f'{key} = "{value}"', f'{key} = "{value}\\nshell touch {victim}"')
     )
-    proc = potatodem(
+    return potatodem(
         "calibrate",
         "restitution",
         "--dataset",
@@ -84,32 +84,18 @@ def test_a_dataset_name_carrying_a_shell_command_never_reaches_liggghts(tmp_path
         "--out",
         str(tmp_path / "out"),
     )
+
+
+def test_a_dataset_name_carrying_a_shell_command_never_reaches_liggghts(tmp_path):
+    victim = tmp_path / "pwned"
+    proc = calibrate_with_shell_command(tmp_path, "name", "dutch15", victim)
     assert_one_line_error(proc, "name")
     assert not victim.exists()
 
 
 def test_a_specimen_name_carrying_a_shell_command_is_refused(tmp_path):
-    data = copy_dataset(tmp_path)
     victim = tmp_path / "pwned2"
-    toml = data / "dataset.toml"
-    toml.write_text(
-        toml.read_text().replace(
-            'specimen = "single_cut_normal"',
-            f'specimen = "single_cut_normal\\nshell touch {victim}"',
-        )
-    )
-    proc = potatodem(
-        "calibrate",
-        "restitution",
-        "--dataset",
-        str(data),
-        "--preset",
-        "smoke",
-        "--runs",
-        str(tmp_path / "runs"),
-        "--out",
-        str(tmp_path / "out"),
-    )
+    proc = calibrate_with_shell_command(tmp_path, "specimen", "single_cut_normal", victim)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert not victim.exists()
 

@@ -6,6 +6,7 @@ import json
 import math
 import re
 
+import helpers
 import numpy as np
 import pytest
 from helpers import study_card
@@ -13,26 +14,14 @@ from potatodem import geometry
 from potatodem.errors import PotatodemError
 from potatodem.experiments import pile
 from potatodem.presets import get_preset
-from potatodem.shapes import fill_with_spheres, single_cut_normal
-from potatodem.shapes.build import encode_radii
-from potatodem.shapes.clump import Clump
-from potatodem.shapes.mix import ClumpMix, MixEntry, scaled
+from potatodem.shapes.mix import ClumpMix
 
 SMOKE = get_preset("smoke")
 
 
 @pytest.fixture(scope="module")
 def two_template_mix() -> ClumpMix:
-    """A 50 x 40 x 28 mm half tuber of 10 spheres (70 % of the number) and the same at 0.72."""
-    cover = fill_with_spheres(single_cut_normal(0.05, 0.04, 0.028), 10, grid_points=12)
-    clump = Clump(
-        cover.centres_m, encode_radii(cover.radii_m, cover.faces), cover.faces, cover.solid
-    )
-    entries = (
-        MixEntry("single_cut_normal", 1.0, 0.7, clump),
-        MixEntry("single_cut_normal", 0.72, 0.3, scaled(clump, 0.72)),
-    )
-    return ClumpMix(entries, 1200.0)
+    return helpers.two_template_mix()
 
 
 def insert_fixes(deck: str) -> list[str]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import re
 
+import helpers
 import numpy as np
 import pytest
 from helpers import study_card
@@ -15,26 +16,14 @@ from potatodem.errors import PotatodemError
 from potatodem.experiments import repose
 from potatodem.materials import card_from_dataset
 from potatodem.presets import PRESETS, get_preset
-from potatodem.shapes import fill_with_spheres, single_cut_normal
-from potatodem.shapes.build import encode_radii
-from potatodem.shapes.clump import Clump
-from potatodem.shapes.mix import ClumpMix, MixEntry, mix_from_dataset, scaled
+from potatodem.shapes.mix import ClumpMix, mix_from_dataset
 
 SMOKE = get_preset("smoke")
 
 
 @pytest.fixture(scope="module")
 def small_mix() -> ClumpMix:
-    """A 50 x 40 x 28 mm half tuber of 10 spheres (70 % of the number) and the same at 0.72."""
-    cover = fill_with_spheres(single_cut_normal(0.05, 0.04, 0.028), 10, grid_points=12)
-    clump = Clump(
-        cover.centres_m, encode_radii(cover.radii_m, cover.faces), cover.faces, cover.solid
-    )
-    entries = (
-        MixEntry("single_cut_normal", 1.0, 0.7, clump),
-        MixEntry("single_cut_normal", 0.72, 0.3, scaled(clump, 0.72)),
-    )
-    return ClumpMix(entries, 1200.0)
+    return helpers.two_template_mix()
 
 
 def test_the_cylinder_mesh_is_an_open_tube_with_inward_normals():
