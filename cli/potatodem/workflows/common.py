@@ -59,6 +59,8 @@ def clump_for_specimen(dataset, specimen: str, preset: Preset) -> tuple[Clump, d
         },
         "dimensions_source": source,
         "dimensions_assumed": _size_assumed(dataset, specimen, source),
+        "cut_geometry": "assumed: the subtype's cut planes (positions and angles) are "
+        "potatodem's choice, the study shows pictures only (see potatodem.shapes.library)",
         **accuracy.to_dict(),
         "mass_clump_g": props["clump"]["mass_kg"] * 1000,
         "com_clump_frame_mm": (props["clump"]["com_m"] * 1000).tolist(),
