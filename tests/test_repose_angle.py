@@ -27,9 +27,25 @@ def cone_of_spheres(
     return r * np.cos(theta), r * np.sin(theta), top
 
 
+@pytest.mark.parametrize("angle", [20.0, 30.0, 40.0])
+def test_cones_of_20_30_and_40_degrees_read_within_half_a_degree(angle):
+    x, y, top = cone_of_spheres(angle, n=20000)
+    result = pile_angle(x, y, top, n_sectors=8)
+    assert result["angle_deg"] == pytest.approx(angle, abs=0.5)
+    assert result["pooled_angle_deg"] == pytest.approx(angle, abs=0.5)
+
+
+def test_a_quarter_pile_is_read_over_its_arc_only():
+    x, y, top = cone_of_spheres(30.0, n=20000)
+    keep = (x >= 0) & (y >= 0)
+    result = pile_angle(x[keep], y[keep], top[keep], n_sectors=4, arc_deg=(0.0, 90.0))
+    assert result["sectors"] == 4
+    assert result["angle_deg"] == pytest.approx(30.0, abs=0.7)
+
+
 def test_a_pile_of_26_7_degrees_reads_26_7_within_its_interval():
     x, y, top = cone_of_spheres(26.7)
-    result = pile_angle(x, y, top, n_sectors=8, bin_width_m=0.01)
+    result = pile_angle(x, y, top, n_sectors=8)
     assert result["angle_deg"] == pytest.approx(26.7, abs=0.7)
     lo, hi = result["interval_deg"]
     assert lo < result["angle_deg"] < hi and hi - lo < 2.0

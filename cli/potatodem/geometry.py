@@ -14,10 +14,19 @@ import meshio
 import numpy as np
 
 
-def plate(size_x_m: float, size_y_m: float, z_m: float = 0.0) -> meshio.Mesh:
-    """A flat rectangular plate centred on the z axis at height ``z_m`` (two triangles)."""
+def plate(size_x_m: float, size_y_m: float, z_m: float = 0.0, centre=(0.0, 0.0)) -> meshio.Mesh:
+    """A flat rectangular plate at height ``z_m`` centred on ``centre`` (default: the z
+    axis); two triangles."""
     hx, hy = size_x_m / 2.0, size_y_m / 2.0
-    points = np.array([[-hx, -hy, z_m], [hx, -hy, z_m], [hx, hy, z_m], [-hx, hy, z_m]])
+    cx, cy = centre
+    points = np.array(
+        [
+            [cx - hx, cy - hy, z_m],
+            [cx + hx, cy - hy, z_m],
+            [cx + hx, cy + hy, z_m],
+            [cx - hx, cy + hy, z_m],
+        ]
+    )
     cells = [("triangle", np.array([[0, 1, 2], [0, 2, 3]]))]
     return meshio.Mesh(points, cells)
 
@@ -127,6 +136,7 @@ def bottomless_cylinder(
     z_m: float = 0.0,
     n_around: int = 36,
     max_aspect: float = 4.0,
+    sweep_deg: float = 360.0,
 ) -> meshio.Mesh:
     """A vertical tube about the z axis from ``z_m`` to ``z_m + height_m``, open at both ends.
 
@@ -135,26 +145,34 @@ def bottomless_cylinder(
     is cut into rings so that no quad is more than ``max_aspect`` times taller than wide.
     Each quad is two triangles, normals pointing into the tube: ``2 n_around n_rings``
     triangles (a 300 x 550 mm tube with the defaults: 36 x 6 rings, 432 triangles).
+    ``sweep_deg`` below 360 keeps only the faces from azimuth 0 to ``sweep_deg`` (90: the
+    quarter tube between the +x and +y half-planes), with the same face width.
     """
     if min(inner_diameter_m, height_m) <= 0:
         raise ValueError("a cylinder needs a positive diameter and height")
     if n_around < 3:
         raise ValueError("a cylinder needs at least 3 faces around")
-    vertex_radius = inner_diameter_m / 2.0 / np.cos(np.pi / n_around)
-    side = 2.0 * vertex_radius * np.sin(np.pi / n_around)
+    if not 0 < sweep_deg <= 360:
+        raise ValueError("a cylinder's sweep must lie in (0, 360] degrees")
+    closed = sweep_deg == 360
+    n_faces = n_around if closed else max(1, int(round(n_around * sweep_deg / 360.0)))
+    step = np.radians(sweep_deg) / n_faces
+    vertex_radius = inner_diameter_m / 2.0 / np.cos(step / 2.0)
+    side = 2.0 * vertex_radius * np.sin(step / 2.0)
     n_rings = max(1, int(np.ceil(height_m / (max_aspect * side))))
-    angles = np.arange(n_around) * 2.0 * np.pi / n_around
+    n_columns = n_faces if closed else n_faces + 1
+    angles = np.arange(n_columns) * step
     levels = z_m + np.linspace(0.0, height_m, n_rings + 1)
     points = np.array(
         [(vertex_radius * np.cos(a), vertex_radius * np.sin(a), z) for z in levels for a in angles]
     )
 
     def index(k, j):
-        return k * n_around + j % n_around
+        return k * n_columns + j % n_columns
 
     triangles = []
     for k in range(n_rings):
-        for j in range(n_around):
+        for j in range(n_faces):
             a, b = index(k, j), index(k, j + 1)
             c, d = index(k + 1, j + 1), index(k + 1, j)
             # anticlockwise seen from above: (a, c, b) winds with the normal toward the axis

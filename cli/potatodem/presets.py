@@ -24,6 +24,11 @@ class Preset:
     # repose test: cylinder diameter and height as a fraction of the study's (300 x 550 mm);
     # the clump count scales with the cylinder's volume (the cube), the tubers keep their size
     repose_scale: float = 1.0
+    # repose test: 4 simulates a quarter of the rig between two frictionless mirror planes
+    # (the same pile for a quarter of the clumps), 1 the whole rig
+    repose_symmetry: int = 1
+    # repose test: spheres per clump (a bulk test multiplies every sphere by the clump count)
+    repose_clump_spheres: int = 26
 
 
 PRESETS = {
@@ -36,7 +41,9 @@ PRESETS = {
         time_step_fraction=0.20,
         output_interval_s=0.002,
         replicates=2,
-        repose_scale=0.35,
+        repose_scale=0.7,
+        repose_symmetry=4,
+        repose_clump_spheres=6,
     ),
     "quick": Preset(
         name="quick",
@@ -47,7 +54,9 @@ PRESETS = {
         time_step_fraction=0.20,
         output_interval_s=0.001,
         replicates=3,
-        repose_scale=0.6,
+        repose_scale=1.0,
+        repose_symmetry=4,
+        repose_clump_spheres=10,
     ),
     "paper": Preset(
         name="paper",
@@ -59,6 +68,8 @@ PRESETS = {
         output_interval_s=0.0005,
         replicates=5,
         repose_scale=1.0,
+        repose_symmetry=1,
+        repose_clump_spheres=26,
     ),
 }
 

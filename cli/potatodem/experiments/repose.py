@@ -43,6 +43,7 @@ PAPER_PLATE_M = 1.000
 PAPER_LIFT_SPEED_M_S = 0.050
 PAPER_CLUMPS = 1000
 INSERT_VOLUME_FRACTION = 0.15  # share of a batch's space the clumps of one batch fill
+MAX_FILL_HEIGHTS = 2.0  # the fill region's top, at most, in cylinder heights
 INSERT_GAP_M = 0.005  # between the plate and the fill region
 WALL_CLEARANCE_M = 0.002  # between the cylinder wall and the clumps' bounding spheres
 TOP_CLEARANCE_M = 0.005  # between the fill region's top and the cylinder's rim
@@ -55,8 +56,12 @@ SETTLE_MAX_S = 4.0  # per settling phase
 SETTLE_MIN_S = 0.2  # per settling phase, before the speed criterion counts
 SETTLE_TITLE = ("t_s", "n_spheres", "max_sphere_speed_m_s", "top_m", "reach_m")
 MANIFEST = "repose.json"
+SYMMETRIES = {1: "the whole rig", 4: "a quarter between two mirror planes"}
+# Fill impacts only settle the column (the pile forms at well under 1 m/s): the step
+# resolves the fastest fill impact in this many steps, not in the single-body tests' 40.
+BULK_STEPS_PER_CONTACT = 8
+MIRROR_CLEARANCE_M = 0.001  # between a mirror plane and the fill region
 BASE_SEED = 7_100_000
-BIN_WIDTH_M = 0.01  # radial bins of the pile's surface profile
 
 
 @dataclass(frozen=True)
@@ -69,6 +74,7 @@ class ReposeGeometry:
     plate_size_m: float
     lift_speed_m_s: float
     n_clumps: int
+    symmetry: int = 1  # 1: the whole rig; 4: a quarter between two mirror planes
 
     @classmethod
     def from_preset(
@@ -79,9 +85,15 @@ class ReposeGeometry:
         n_clumps: int | None = None,
     ) -> ReposeGeometry:
         """The study's rig (from ``dataset``'s ``[tests.repose]`` when given) scaled by the
-        preset's ``repose_scale``: lengths by the scale, the clump count by its cube."""
+        preset's ``repose_scale``: lengths by the scale, the clump count by its cube; with
+        the preset's ``repose_symmetry`` of 4, a quarter of the clumps in a quarter rig."""
         s = float(preset.repose_scale)
         check_range("repose scale", s, 0.05, 2.0)
+        symmetry = int(preset.repose_symmetry)
+        if symmetry not in SYMMETRIES:
+            raise PotatodemError(
+                f"repose symmetry must be one of {sorted(SYMMETRIES)}, not {symmetry}"
+            )
         d, h, plate, lift = (
             PAPER_INNER_DIAMETER_M,
             PAPER_HEIGHT_M,
@@ -93,8 +105,29 @@ class ReposeGeometry:
             h = float(dataset.get("tests.repose.cylinder_height_mm", h * 1e3)) / 1e3
             plate = float(dataset.get("tests.repose.plate_size_mm", plate * 1e3)) / 1e3
             lift = float(dataset.get("tests.repose.lift_speed_mm_s", lift * 1e3)) / 1e3
-        count = n_clumps if n_clumps is not None else max(1, round(paper_clumps * s**3))
-        return cls(s, d * s, h * s, plate * s, lift, int(count))
+        count = n_clumps if n_clumps is not None else max(1, round(paper_clumps * s**3 / symmetry))
+        return cls(s, d * s, h * s, plate * s, lift, int(count), symmetry)
+
+    @property
+    def sweep_deg(self) -> float:
+        """The azimuths the rig covers: 360, or 90 for the quarter."""
+        return 360.0 / self.symmetry
+
+    def describe(self, mix: ClumpMix) -> str:
+        """What the preset scaled, in one sentence."""
+        ratio = self.size_ratio(mix)
+        text = (
+            f"cylinder {self.inner_diameter_m * 1000:.0f} x {self.height_m * 1000:.0f} mm "
+            f"(the study's x {self.scale:g}), {ratio:.1f} tuber diameters across"
+        )
+        if self.symmetry == 4:
+            text += (
+                f"; a quarter of it between two frictionless mirror planes, {self.n_clumps} "
+                f"clumps standing for {self.n_clumps * 4}"
+            )
+        else:
+            text += f"; {self.n_clumps} clumps"
+        return text
 
     def size_ratio(self, mix: ClumpMix) -> float:
         """Cylinder inner diameter over the mix's mean volume-equivalent tuber diameter."""
@@ -143,11 +176,20 @@ def repose_spec(
     if fill_zhi - fill_zlo < 2 * bounding:
         raise PotatodemError("the cylinder is too short to insert a clump")
     mean_volume = _mean_volume(mix)
-    batch_space = math.pi * inner**2 * (fill_zhi - fill_zlo)
+    quarter = g.symmetry == 4
+    area = math.pi * inner**2 / g.symmetry
+    # the fill region reaches above the rim (the clumps fall into the tube) until it holds
+    # every clump in one batch, up to MAX_FILL_HEIGHTS cylinder heights
+    needed = g.n_clumps * mean_volume / (INSERT_VOLUME_FRACTION * area)
+    fill_zhi = max(fill_zhi, min(fill_zlo + needed, MAX_FILL_HEIGHTS * g.height_m))
+    batch_space = area * (fill_zhi - fill_zlo)
     per_event = max(1, min(g.n_clumps, int(INSERT_VOLUME_FRACTION * batch_space / mean_volume)))
     fall_s = math.sqrt(2.0 * fill_zhi / GRAVITY_M_S2)
     dt = card.time_step(
-        mix.min_radius_m(), preset.time_step_fraction, impact_speed_m_s=GRAVITY_M_S2 * fall_s
+        mix.min_radius_m(),
+        preset.time_step_fraction,
+        impact_speed_m_s=GRAVITY_M_S2 * fall_s,
+        steps_per_contact=BULK_STEPS_PER_CONTACT,
     )
     event_steps = max(1, int(round(fall_s / dt)))
     planned_rounds = math.ceil(g.n_clumps / per_event)
@@ -158,8 +200,11 @@ def repose_spec(
     lift_rounds = int(math.ceil(max_lift / (g.lift_speed_m_s * window_steps * dt)))
     seeds = _primes_from(BASE_SEED, 2 + 2 * seed)[2 * seed :]
     half = g.plate_size_m / 2.0
+    low = -0.02 if quarter else -half - 0.02
     context = {
-        "box": [-half - 0.02, half + 0.02, -half - 0.02, half + 0.02, -0.02],
+        "box": [low, half + 0.02, low, half + 0.02, -0.02],
+        "quarter": quarter,
+        "mirror_clearance_m": MIRROR_CLEARANCE_M,
         "n_types": len(ATOM_TYPES),
         "neighbor_skin_m": 0.003,
         **card.deck_context(),
@@ -193,7 +238,7 @@ def repose_spec(
         "lift_margin_m": lift_margin,
         "lift_max_rounds": lift_rounds,
     }
-    context["box"].append(g.height_m + max_lift + 0.02)
+    context["box"].append(max(g.height_m + max_lift, fill_zhi) + 0.02)
     deck = engine.render("repose.in.j2", context)
     ratio = g.size_ratio(mix)
     manifest = {
@@ -203,9 +248,14 @@ def repose_spec(
         "size_ratio": ratio,
         "n_spheres_per_template": [e.clump.n_spheres for e in mix.entries],
     }
+    if quarter:  # the quarter plate; the mirrors are the deck's primitive planes
+        plate = meshes.plate(half, half, centre=(half / 2.0, half / 2.0))
+    else:
+        plate = meshes.plate(g.plate_size_m, g.plate_size_m)
+    cylinder = meshes.bottomless_cylinder(g.inner_diameter_m, g.height_m, sweep_deg=g.sweep_deg)
     inputs = {
-        "plate.stl": meshes.stl_text(meshes.plate(g.plate_size_m, g.plate_size_m)),
-        "cylinder.stl": meshes.stl_text(meshes.bottomless_cylinder(g.inner_diameter_m, g.height_m)),
+        "plate.stl": meshes.stl_text(plate),
+        "cylinder.stl": meshes.stl_text(cylinder),
         MANIFEST: json.dumps(manifest, indent=1, sort_keys=True) + "\n",
         **mix.template_files(),
     }
@@ -218,11 +268,7 @@ def repose_spec(
         parameters={
             "geometry": asdict(g),
             "size_ratio": ratio,
-            "scaled": (
-                f"cylinder diameter, height and plate x {g.scale:g}, clumps x {g.scale**3:.3g} "
-                f"({g.n_clumps}); tubers at full size, so the cylinder is {ratio:.2f} tuber "
-                "diameters across"
-            ),
+            "scaled": g.describe(mix) + "; tubers at their measured size",
             "number_fractions": {
                 e.file_name: e.number_fraction / sum(f.number_fraction for f in mix.entries)
                 for e in mix.entries
@@ -277,9 +323,16 @@ def extract(run_dir: Path) -> dict:
     cyl_radius = g["inner_diameter_m"] / 2.0
     n_inserted = int(round(phases["filled"][1]))
     n_kept = int(len(bodies))
+    sweep = 360.0 / int(g.get("symmetry", 1))
     try:
         angle = pile_angle(
-            xyz[:, 0], xyz[:, 1], top, base_m=0.0, centre=(0.0, 0.0), bin_width_m=BIN_WIDTH_M
+            xyz[:, 0],
+            xyz[:, 1],
+            top,
+            base_m=0.0,
+            centre=(0.0, 0.0),
+            n_sectors=8 if sweep == 360.0 else 4,
+            arc_deg=(-180.0, 180.0) if sweep == 360.0 else (0.0, sweep),
         )
     except PotatodemError as exc:
         angle = {"angle_deg": float("nan"), "error": str(exc)}

@@ -1,11 +1,19 @@
 """Angle of repose from a pile: the same code for simulated piles and recorded profiles.
 
-A pile's free surface is taken, per azimuthal sector, as the top of the highest particle
-in each radial bin; a straight line is fitted to the flank of that profile (excluding
-the top and the toe, by height: between ``flank`` fractions of the pile's height above
-its base), and the angle is atan of the line's slope. The pile's angle is the mean over
-sectors with a Student-t confidence interval. A recorded profile (radius vs height, one
-per camera view) goes through the same flank rule.
+A pile's free surface is its height map: the top of the highest particle in each square
+cell of the plate (``cell_m``, about half a tuber). The pile's height is a high quantile
+of the map (``TOP_QUANTILE``: one tuber standing on end does not set it). Per azimuthal
+sector, a straight line is fitted to the cells' heights against their distance from the
+axis over the flank, excluding the top and the toe by height (between ``flank``
+fractions of the pile's height above its base), and the angle is atan of the line's
+slope. The pile's angle is the mean over sectors with a Student-t confidence interval;
+the fit of all sectors' flank cells together is given beside it. A recorded profile
+(radius vs height, one per camera view) goes through the same flank rule
+(:func:`flank_angle`).
+
+Measured on 250-clump quarter piles (quick preset): the sector mean scatters by about
+2.5° from pile to pile at one parameter set, the scatter of the piles themselves (a
+profile from the highest sphere per radial bin alone scattered by 4–6°).
 """
 
 from __future__ import annotations
@@ -19,6 +27,8 @@ from scipy import stats
 from potatodem.errors import PotatodemError
 
 FLANK = (0.2, 0.8)  # fractions of the pile height bounding the flank fit
+TOP_QUANTILE = 0.95  # of the height map's cells: the pile's height
+CELL_M = 0.02  # height-map cell
 
 
 @dataclass(frozen=True)
@@ -30,16 +40,19 @@ class FlankFit:
     r2: float
 
 
-def flank_angle(radius_m, surface_m, base_m: float = 0.0, flank=FLANK) -> FlankFit:
+def flank_angle(
+    radius_m, surface_m, base_m: float = 0.0, flank=FLANK, height_m: float | None = None
+) -> FlankFit:
     """Angle of one profile: line fit of surface height vs radius over the flank.
 
     ``radius_m`` and ``surface_m`` are the profile's points (any order); the flank is where
-    the surface is between ``flank[0]`` and ``flank[1]`` of the profile's height above
-    ``base_m``. Raises when fewer than three points lie on the flank.
+    the surface is between ``flank[0]`` and ``flank[1]`` of the pile's height above
+    ``base_m`` (``height_m``; default: the profile's highest point). Raises when fewer than
+    three points lie on the flank.
     """
     r = np.asarray(radius_m, dtype=float)
     z = np.asarray(surface_m, dtype=float) - base_m
-    height = float(np.nanmax(z))
+    height = float(np.nanmax(z)) if height_m is None else float(height_m)
     if not height > 0:
         raise PotatodemError("the profile has no height above its base")
     on_flank = (z >= flank[0] * height) & (z <= flank[1] * height)
@@ -58,29 +71,44 @@ def flank_angle(radius_m, surface_m, base_m: float = 0.0, flank=FLANK) -> FlankF
     )
 
 
-def sector_profiles(
-    x, y, top, centre=(0.0, 0.0), n_sectors: int = 8, bin_width_m: float = 0.01
-) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per azimuthal sector, (bin centre radius, highest top) of the occupied radial bins.
+def height_map(x, y, top, cell_m: float = CELL_M) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pile's surface: per occupied square cell, (cell-centre x, y, highest top).
 
     ``top`` is each particle's highest point (z + radius for spheres).
     """
-    dx, dy = np.asarray(x) - centre[0], np.asarray(y) - centre[1]
-    r = np.hypot(dx, dy)
-    sector = ((np.arctan2(dy, dx) + math.pi) / (2 * math.pi) * n_sectors).astype(int)
-    sector = np.clip(sector, 0, n_sectors - 1)
-    bins = (r / bin_width_m).astype(int)
-    top = np.asarray(top, dtype=float)
-    profiles = []
-    for k in range(n_sectors):
-        mine = sector == k
-        if not mine.any():
-            profiles.append((np.array([]), np.array([])))
-            continue
-        occupied = np.unique(bins[mine])
-        heights = np.array([top[mine & (bins == b)].max() for b in occupied])
-        profiles.append(((occupied + 0.5) * bin_width_m, heights))
-    return profiles
+    if not cell_m > 0:
+        raise PotatodemError("the height map's cell must be positive")
+    x, y, top = (np.asarray(v, dtype=float) for v in (x, y, top))
+    ix, iy = np.floor(x / cell_m).astype(np.int64), np.floor(y / cell_m).astype(np.int64)
+    cells, inverse = np.unique(np.stack([ix, iy], axis=1), axis=0, return_inverse=True)
+    highest = np.full(len(cells), -np.inf)
+    np.maximum.at(highest, inverse.ravel(), top)
+    return (cells[:, 0] + 0.5) * cell_m, (cells[:, 1] + 0.5) * cell_m, highest
+
+
+def sector_profiles(
+    x,
+    y,
+    top,
+    centre=(0.0, 0.0),
+    n_sectors: int = 8,
+    cell_m: float = CELL_M,
+    arc_deg=(-180.0, 180.0),
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per azimuthal sector, (distance from ``centre``, height) of the height map's cells.
+
+    The sectors split the azimuths ``arc_deg`` (default: the whole circle; ``(0, 90)`` for
+    a quarter pile between mirror planes); cells outside the arc are left out.
+    """
+    lo, hi = (math.radians(a) for a in arc_deg)
+    if not hi > lo:
+        raise PotatodemError("the sectors' arc must have a positive width")
+    cx, cy, heights = height_map(np.asarray(x) - centre[0], np.asarray(y) - centre[1], top, cell_m)
+    r = np.hypot(cx, cy)
+    azimuth = np.arctan2(cy, cx)
+    inside = (azimuth >= lo - 1e-12) & (azimuth <= hi + 1e-12)
+    sector = np.clip(((azimuth - lo) / (hi - lo) * n_sectors).astype(int), 0, n_sectors - 1)
+    return [(r[inside & (sector == k)], heights[inside & (sector == k)]) for k in range(n_sectors)]
 
 
 def pile_angle(
@@ -90,27 +118,37 @@ def pile_angle(
     base_m: float = 0.0,
     centre=(0.0, 0.0),
     n_sectors: int = 8,
-    bin_width_m: float = 0.01,
+    cell_m: float = CELL_M,
     flank=FLANK,
     confidence: float = 0.95,
+    arc_deg=(-180.0, 180.0),
 ) -> dict:
     """Angle of repose of a pile of particles: per-sector flank fits, mean and interval."""
+    profiles = sector_profiles(x, y, top, centre, n_sectors, cell_m, arc_deg)
+    every = np.concatenate([z for _, z in profiles]) - base_m
+    if len(every) == 0 or not np.nanmax(every) > 0:
+        raise PotatodemError("the pile has no height above its base")
+    height = float(np.quantile(every, TOP_QUANTILE))
     fits = []
-    for radius, surface in sector_profiles(x, y, top, centre, n_sectors, bin_width_m):
+    for radius, surface in profiles:
         if len(radius) >= 3:
             try:
-                fits.append(flank_angle(radius, surface, base_m, flank))
+                fits.append(flank_angle(radius, surface, base_m, flank, height))
             except PotatodemError:
                 continue
     if len(fits) < 2:
         raise PotatodemError(
             f"the angle needs at least two sectors with a flank, found {len(fits)}: "
-            "the pile is too small for this bin width"
+            "the pile is too small for this cell size"
         )
     angles = np.array([f.angle_deg for f in fits])
     mean = float(angles.mean())
     sd = float(angles.std(ddof=1))
     half = float(stats.t.ppf(0.5 + confidence / 2, len(angles) - 1) * sd / math.sqrt(len(angles)))
+    radius = np.concatenate([r for r, _ in profiles])
+    z = every
+    on = (z >= flank[0] * height) & (z <= flank[1] * height)
+    pooled = stats.linregress(radius[on], z[on])
     return {
         "angle_deg": mean,
         "sd_deg": sd,
@@ -118,6 +156,13 @@ def pile_angle(
         "confidence": confidence,
         "sectors": len(fits),
         "sector_angles_deg": angles.tolist(),
+        "sector_fits": [
+            {"slope": f.slope, "intercept_m": f.intercept_m, "n_cells": f.n_points, "r2": f.r2}
+            for f in fits
+        ],
+        "pooled_angle_deg": math.degrees(math.atan(-pooled.slope)),
+        "pile_height_m": height + base_m,
         "flank_fraction": list(flank),
-        "bin_width_m": bin_width_m,
+        "cell_m": cell_m,
+        "arc_deg": list(arc_deg),
     }

@@ -1,0 +1,697 @@
+"""Inter-tuber friction from the angle of repose: the study's DoE route and a sequential one.
+
+The virtual test is :mod:`potatodem.experiments.repose` (cylinder lifting). Six contact
+factors (``FACTORS``, the study's X1–X6) set the material card of a run; their ranges come
+from the dataset (``tests.repose.factor_ranges``; the study's Table 3 is missing, so the
+bundled ranges are assumptions). The response is the simulated angle of repose.
+
+DoE route (``route="doe"``), as the study did it:
+
+1. screen: 12-run Plackett–Burman on X1–X6, main effects, Pareto chart, ANOVA;
+2. ascend: steepest path from the design centre over the three factors with the largest
+   effects (the study: X2, X5, X6) toward the measured angle, the step that brackets it;
+3. surface: 17-run Box–Behnken around that step, full quadratic, Design-Expert ANOVA;
+4. optimise: the factor values on the fitted surface that give the measured angle with
+   tuber–steel static friction held at ``tests.repose.held_tuber_steel_friction`` (the
+   study: 0.445), and the curve of equivalent (static, rolling) pairs;
+5. confirm: replicate runs at the optimum, their mean and interval against the target.
+
+Sequential route (``route="sequential"``): a Gaussian-process model of the angle over the
+inter-tuber static and rolling friction (the other factors held as in step 4), each next
+run placed where the model is least sure whether the angle hits the target, until the
+model's target point is stable within the tolerance; then the same confirmation.
+
+Every run has its own LIGGGHTS seeds (run number): a pile's angle scatters from pile to
+pile (about 2.5° at the quick preset), so replicated centre points carry real pure error.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from potatodem import __version__, engine
+from potatodem.campaign import RunStore, execute, write_json_atomic, write_text_atomic
+from potatodem.errors import PotatodemError
+from potatodem.experiments import repose
+from potatodem.fitting import doe
+from potatodem.materials import MaterialCard, card_from_dataset, check_range
+from potatodem.presets import Preset
+from potatodem.shapes.mix import ClumpMix, mix_from_dataset
+from potatodem.workflows.common import material_card_text, run_provenance
+
+# the study's six contact factors: id → (name, card property, pair)
+FACTORS = {
+    "X1": ("tuber–steel restitution", "restitution", ("potato", "steel")),
+    "X2": ("tuber–steel static friction", "friction", ("potato", "steel")),
+    "X3": ("tuber–steel rolling friction", "rolling_friction", ("potato", "steel")),
+    "X4": ("tuber–tuber restitution", "restitution", ("potato", "potato")),
+    "X5": ("tuber–tuber static friction", "friction", ("potato", "potato")),
+    "X6": ("tuber–tuber rolling friction", "rolling_friction", ("potato", "potato")),
+}
+CALIBRATED = ("X5", "X6")  # what this calibration writes into the card
+HELD = "X2"  # held at the measured value in the optimisation, as the study does
+STUDY_VALUES = {"X5": 0.453, "X6": 0.024, "angle_deg": 26.4, "error_percent": 1.27}
+SURFACE_FACTORS = 3
+ASCENT_STEPS = 4  # path steps after the centre
+ASCENT_STEP_FRACTION = 0.25  # of each factor's range per step
+CONFIRM_SEED = 1000  # confirmation replicates take seeds from here
+SEQUENTIAL_SEED = 2000
+SEQUENTIAL_START = 4  # initial runs of the sequential route (corners of a Latin square)
+SEQUENTIAL_MAX = 16
+SEQUENTIAL_TOLERANCE_DEG = 0.3
+RESULT = "result.json"
+STAGES = ("screen", "ascend", "surface", "optimize", "confirm")
+
+
+def factor_card(base: MaterialCard, values: dict[str, float]) -> MaterialCard:
+    """``base`` with the factors in ``values`` (X1…X6 → coefficient) set."""
+    card = base
+    for name, value in values.items():
+        if name not in FACTORS:
+            raise PotatodemError(f"no contact factor '{name}' (factors: {', '.join(FACTORS)})")
+        _, prop, (a, b) = FACTORS[name]
+        card = card.with_pair(prop, a, b, float(value))
+        if (a, b) == ("potato", "steel"):  # steel never touches steel: keep the entry alike
+            card = card.with_pair(prop, "steel", "steel", float(value))
+    return card
+
+
+def factor_ranges(dataset) -> dict[str, tuple[float, float]]:
+    """The screening's (low, high) per factor from ``tests.repose.factor_ranges``."""
+    raw = dataset.get("tests.repose.factor_ranges")
+    ranges = {}
+    for name in FACTORS:
+        if name not in raw:
+            raise PotatodemError(f"{dataset.toml_path}: tests.repose.factor_ranges has no {name}")
+        try:
+            low, high = (float(v) for v in raw[name])
+        except (TypeError, ValueError):
+            raise PotatodemError(
+                f"{dataset.toml_path}: tests.repose.factor_ranges.{name} must be [low, high]"
+            ) from None
+        limits = (0.05, 1.0) if FACTORS[name][1] == "restitution" else (0.0, 2.0)
+        check_range(f"tests.repose.factor_ranges.{name} low", low, *limits)
+        check_range(f"tests.repose.factor_ranges.{name} high", high, *limits)
+        if not low < high:
+            raise PotatodemError(
+                f"{dataset.toml_path}: tests.repose.factor_ranges.{name} is empty ({low}, {high})"
+            )
+        ranges[name] = (low, high)
+    return ranges
+
+
+def measured_angle(dataset) -> tuple[float, float | None, int]:
+    """Mean, sd (None when the recording has none) and count of the measured angle."""
+    table = dataset.recording("repose").table
+    row = table.iloc[0]
+    mean = float(row["angle_of_repose_deg_mean"])
+    sd = row.get("angle_of_repose_deg_sd")
+    sd = None if sd is None or pd.isna(sd) else float(sd)
+    n = int(row["n"]) if "n" in row and not pd.isna(row["n"]) else 1
+    check_range("measured angle of repose (deg)", mean, 0.0, 90.0, open_low=True)
+    return mean, sd, n
+
+
+def base_values(dataset, results_dir: Path | None) -> tuple[dict[str, float], dict[str, str]]:
+    """Each factor's value outside the design: a calibrated result when one is in
+    ``results_dir``, else the dataset's contact table; and where each came from."""
+    keys = {
+        "X1": ("contact.potato_steel_restitution", "restitution-tuber-steel"),
+        "X2": ("contact.potato_steel_friction", "friction-sliding"),
+        "X3": ("contact.potato_steel_rolling_friction", "friction-rolling"),
+        "X4": ("contact.potato_potato_restitution", "restitution-tuber-tuber"),
+        "X5": ("contact.potato_potato_friction", None),
+        "X6": ("contact.potato_potato_rolling_friction", None),
+    }
+    values, sources = {}, {}
+    for name, (key, stage) in keys.items():
+        values[name], sources[name] = float(dataset.get(key)), f"dataset {key}"
+        path = Path(results_dir) / stage / RESULT if results_dir and stage else None
+        if path and path.exists():
+            try:
+                values[name] = float(json.loads(path.read_text())["calibrated"]["value"])
+                sources[name] = f"calibrated, {path}"
+            except (ValueError, KeyError, TypeError):
+                raise PotatodemError(f"{path}: no calibrated value in this result") from None
+    return values, sources
+
+
+def repose_mix(dataset, preset: Preset) -> ClumpMix:
+    """The dataset's clump mix at the preset's bulk resolution (``repose_clump_spheres``)."""
+    from dataclasses import replace
+
+    return mix_from_dataset(dataset, replace(preset, clump_spheres=preset.repose_clump_spheres))
+
+
+@dataclass
+class ReposeRig:
+    """One repose rig: base card, mix, geometry and preset; a spec per factor set and seed."""
+
+    base: MaterialCard
+    mix: ClumpMix
+    geometry: repose.ReposeGeometry
+    preset: Preset
+
+    @classmethod
+    def from_dataset(cls, dataset, preset: Preset, base_values: dict[str, float]) -> ReposeRig:
+        card = factor_card(card_from_dataset(dataset), base_values)
+        mix = repose_mix(dataset, preset)
+        return cls(card, mix, repose.ReposeGeometry.from_preset(preset, dataset), preset)
+
+    def spec(self, values: dict[str, float], seed: int, label: str):
+        card = factor_card(self.base, values)
+        return repose.repose_spec(card, self.mix, self.geometry, self.preset, label, seed=seed)
+
+
+@dataclass
+class ReposeCampaign:
+    """Repose runs through the run store; every run's factor values, seed and angle."""
+
+    store: RunStore
+    rig: ReposeRig
+    workers: int = 1
+    report: Callable[[str], None] = lambda line: None
+    outcomes: list = field(default_factory=list)
+    log: list = field(default_factory=list)
+
+    def angles(self, points: list[dict[str, float]], seeds: list[int], stage: str) -> np.ndarray:
+        """The angle of each (point, seed) pair, in order; a pile without a flank fails."""
+        specs = [
+            self.rig.spec(p, s, f"repose {stage} {k + 1}")
+            for k, (p, s) in enumerate(zip(points, seeds, strict=True))
+        ]
+        outcomes = execute(self.store, specs, self.workers, self.report)
+        self.outcomes.extend(outcomes)
+        out = []
+        for point, seed, o in zip(points, seeds, outcomes, strict=True):
+            obs = o.result["observables"]
+            angle = float(obs["angle_deg"])
+            if not math.isfinite(angle):
+                raise PotatodemError(
+                    f"repose {stage}: no angle from run {o.run_dir.name} "
+                    f"({obs['angle'].get('error', 'no flank')})"
+                )
+            self.log.append(
+                {"stage": stage, **point, "seed": seed, "angle_deg": angle, "run": o.run_dir.name}
+            )
+            out.append(angle)
+        return np.array(out)
+
+
+def _design_points(design: pd.DataFrame, names, fixed: dict[str, float]) -> list[dict]:
+    return [{**fixed, **{n: float(row[n]) for n in names}} for _, row in design.iterrows()]
+
+
+def screen_stage(campaign: ReposeCampaign, ranges, base, seed0: int = 0) -> dict:
+    """Plackett–Burman on the six factors; the response is the simulated angle."""
+    design = doe.plackett_burman(ranges)
+    points = _design_points(design, list(ranges), base)
+    angles = campaign.angles(points, [seed0 + k for k in range(len(points))], "screen")
+    result = doe.screen(design, angles)
+    design = design.assign(angle_deg=angles)
+    return {"design": design, "screening": result, "angles": angles}
+
+
+def ascent_stage(
+    campaign: ReposeCampaign, screening, ranges, base, target: float, seed0: int = 100
+) -> dict:
+    """The steepest path from the design centre over the three largest effects."""
+    effects = screening.effects["effect"]
+    chosen = list(effects.abs().sort_values(ascending=False).index[:SURFACE_FACTORS])
+    chosen = sorted(chosen, key=lambda n: int(n[1:]))
+    centre = {n: 0.5 * (ranges[n][0] + ranges[n][1]) for n in chosen}
+    step = {n: ASCENT_STEP_FRACTION * (ranges[n][1] - ranges[n][0]) for n in chosen}
+    centre_response = float(screening.mean)
+    path = doe.steepest_ascent(
+        effects.to_dict(), chosen, centre, step, target, centre_response, ASCENT_STEPS
+    )
+    fixed = {n: v for n, v in base.items() if n not in chosen}
+    points = _design_points(path, chosen, fixed)
+    angles = campaign.angles(points, [seed0 + k for k in range(len(points))], "ascend")
+    try:
+        found = doe.bracket(path, angles, target)
+        k = found["steps"][int(np.argmin([abs(r - target) for r in found["responses"]]))]
+        note = f"steps {found['steps'][0]} and {found['steps'][1]} bracket {target:g}°"
+    except PotatodemError:
+        found = None
+        k = path.index[int(np.argmin(np.abs(angles - target)))]
+        note = f"the path does not bracket {target:g}°: the step nearest to it is taken"
+    chosen_point = path.loc[k].to_dict()
+    return {
+        "factors": chosen,
+        "significant": screening.significant,
+        "path": path.assign(angle_deg=angles),
+        "bracket": found,
+        "centre_step": int(k),
+        "centre": chosen_point,
+        "step": step,
+        "note": note,
+    }
+
+
+def surface_levels(ascent: dict, ranges) -> dict[str, tuple[float, float, float]]:
+    """Box–Behnken levels: the chosen step ± one step, kept inside the factor ranges."""
+    levels = {}
+    for n in ascent["factors"]:
+        half = ascent["step"][n]
+        low, high = ranges[n]
+        centre = min(max(ascent["centre"][n], low + half), high - half)
+        levels[n] = (centre - half, centre, centre + half)
+    return levels
+
+
+def surface_stage(campaign: ReposeCampaign, levels, base, seed0: int = 200) -> dict:
+    design = doe.box_behnken(levels)
+    names = list(levels)
+    fixed = {n: v for n, v in base.items() if n not in names}
+    points = _design_points(design, names, fixed)
+    angles = campaign.angles(points, [seed0 + k for k in range(len(points))], "surface")
+    model = doe.QuadraticRSM(factors=levels).fit(design[names], angles)
+    return {"design": design.assign(angle_deg=angles), "model": model, "fixed": fixed}
+
+
+def optimise_stage(surface: dict, target: float, held: dict[str, float]) -> dict:
+    model = surface["model"]
+    fixed = {n: v for n, v in held.items() if n in model.factor_names_}
+    solution = doe.optimise_to_target(model, target, fixed=fixed)
+    return {**solution, "fixed": fixed}
+
+
+def confirm_stage(
+    campaign: ReposeCampaign, point: dict[str, float], n: int, target: float, stage="confirm"
+) -> dict:
+    seeds = [CONFIRM_SEED + k for k in range(n)]
+    angles = campaign.angles([point] * n, seeds, stage)
+    mean = float(angles.mean())
+    sd = float(angles.std(ddof=1)) if n > 1 else float("nan")
+    half = float(stats.t.ppf(0.975, n - 1) * sd / math.sqrt(n)) if n > 1 else float("nan")
+    return {
+        "point": point,
+        "angles_deg": angles.tolist(),
+        "mean_deg": mean,
+        "sd_deg": sd,
+        "interval_deg": [mean - half, mean + half],
+        "error_deg": mean - target,
+        "relative_error_percent": 100.0 * abs(mean - target) / target,
+        "target_inside_interval": bool(mean - half <= target <= mean + half) if n > 1 else None,
+        "within_study_error": bool(
+            100.0 * abs(mean - target) / target <= STUDY_VALUES["error_percent"]
+        ),
+    }
+
+
+def factor_intervals(model, point: dict, names, half_width_deg: float) -> dict:
+    """Per calibrated factor (others at ``point``), the values whose predicted angle lies
+    within ``half_width_deg`` of the prediction at ``point``: the factor's interval."""
+    out = {}
+    levels = dict(model.factors)
+    centre = float(model.predict(np.array([[point[n] for n in model.factor_names_]]))[0])
+    for name in names:
+        if name not in levels:
+            continue
+        grid = np.linspace(levels[name][0], levels[name][2], 401)
+        rows = np.array([[g if n == name else point[n] for n in model.factor_names_] for g in grid])
+        inside = np.abs(model.predict(rows) - centre) <= half_width_deg
+        out[name] = [float(grid[inside].min()), float(grid[inside].max())] if inside.any() else None
+    return out
+
+
+# -- the sequential (Gaussian-process) route ----------------------------------------------
+
+
+def _gp(X: np.ndarray, y: np.ndarray):
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+
+    kernel = ConstantKernel(25.0, (1e-2, 1e4)) * Matern(
+        length_scale=[0.5, 0.5], length_scale_bounds=(0.05, 20.0), nu=2.5
+    ) + WhiteKernel(4.0, (1e-2, 50.0))
+    gp = GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=4, random_state=0)
+    return gp.fit(X, y)
+
+
+def sequential_stage(
+    campaign: ReposeCampaign,
+    ranges,
+    base: dict[str, float],
+    target: float,
+    tolerance_deg: float = SEQUENTIAL_TOLERANCE_DEG,
+    max_runs: int = SEQUENTIAL_MAX,
+) -> dict:
+    """GP-guided runs over (X5, X6) until the model's target point is stable.
+
+    Each step fits the GP to every run so far and proposes the point on the target level
+    (predicted angle = target) nearest the middle of the ranges; the next run goes where
+    the straddle score 1.96·sd − |mean − target| is largest (the model least sure which side
+    of the target it is). It stops when the proposal's predicted angle and its latent sd are
+    both within ``tolerance_deg`` of the target over two consecutive fits, or at ``max_runs``.
+    """
+    names = list(CALIBRATED)
+    lo = np.array([ranges[n][0] for n in names])
+    hi = np.array([ranges[n][1] for n in names])
+
+    def to_unit(p):
+        return (np.asarray(p) - lo) / (hi - lo)
+
+    def natural(u):
+        return {**base, **{n: float(lo[k] + u[k] * (hi[k] - lo[k])) for k, n in enumerate(names)}}
+
+    start = np.array([[0.125, 0.625], [0.375, 0.125], [0.625, 0.875], [0.875, 0.375]])
+    X = start[:SEQUENTIAL_START]
+    seeds = [SEQUENTIAL_SEED + k for k in range(len(X))]
+    y = campaign.angles([natural(u) for u in X], seeds, "sequential")
+    grid = np.array([[a, b] for a in np.linspace(0, 1, 41) for b in np.linspace(0, 1, 41)])
+    history, stable = [], 0
+    while True:
+        gp = _gp(X, y)
+        mean, sd = gp.predict(grid, return_std=True)
+        noise = float(np.exp(gp.kernel_.k2.theta[0])) * float(np.std(y)) ** 2 if len(y) > 1 else 0
+        latent = np.sqrt(np.maximum(sd**2 - noise, 0.0))
+        on_level = np.abs(mean - target)
+        near = on_level <= max(tolerance_deg, float(np.quantile(on_level, 0.02)))
+        candidates = np.where(near)[0]
+        best = candidates[np.argmin(np.sum((grid[candidates] - 0.5) ** 2, axis=1))]
+        proposal = grid[best]
+        history.append(
+            {
+                "runs": len(y),
+                "proposal": natural(proposal),
+                "predicted_deg": float(mean[best]),
+                "latent_sd_deg": float(latent[best]),
+            }
+        )
+        hit = abs(mean[best] - target) <= tolerance_deg and latent[best] <= tolerance_deg * 3
+        stable = stable + 1 if hit else 0
+        if stable >= 2 or len(y) >= max_runs:
+            break
+        score = 1.96 * latent - np.abs(mean - target)
+        nxt = grid[int(np.argmax(score))]
+        X = np.vstack([X, nxt])
+        seeds.append(SEQUENTIAL_SEED + len(seeds))
+        y = np.append(y, campaign.angles([natural(nxt)], [seeds[-1]], "sequential"))
+    level = [natural(grid[k]) for k in np.where(np.abs(mean - target) <= tolerance_deg)[0]]
+    return {
+        "point": natural(proposal),
+        "runs": [
+            {**natural(u), "seed": s, "angle_deg": float(a)}
+            for u, s, a in zip(X, seeds, y, strict=True)
+        ],
+        "history": history,
+        "stopped": "stable" if stable >= 2 else f"run limit {max_runs}",
+        "kernel": str(gp.kernel_),
+        "equivalent_pairs": [{n: p[n] for n in names} for p in level],
+        "to_unit": to_unit,
+    }
+
+
+# -- the calibration ----------------------------------------------------------------------
+
+
+def calibrate_repose(
+    dataset,
+    preset: Preset,
+    store: RunStore,
+    out_dir: Path,
+    results_dir: Path | None = None,
+    route: str = "doe",
+    confirm: int | None = None,
+    workers: int = 1,
+    report: Callable[[str], None] = lambda line: None,
+    until: str = "confirm",
+) -> dict:
+    """Calibrate inter-tuber static and rolling friction to the measured angle of repose.
+
+    ``until`` stops the DoE route after a stage (``STAGES``); the earlier stages' runs come
+    from the run store when they were run before. Writes ``result.json`` (and, once
+    confirmed, the include file ``contacts.in``) into ``out_dir``.
+    """
+    started = time.perf_counter()
+    if route not in ("doe", "sequential"):
+        raise PotatodemError(f"unknown route '{route}' (choose doe or sequential)")
+    if until not in STAGES:
+        raise PotatodemError(f"unknown stage '{until}' (stages: {', '.join(STAGES)})")
+    last = STAGES.index(until)
+    engine.executable()
+    target, target_sd, target_n = measured_angle(dataset)
+    ranges = factor_ranges(dataset)
+    base, sources = base_values(dataset, results_dir)
+    held_value = float(dataset.get("tests.repose.held_tuber_steel_friction", base[HELD]))
+    held = {HELD: held_value}
+    base_held = {**base, **held}
+    rig = ReposeRig.from_dataset(dataset, preset, base_held)
+    campaign = ReposeCampaign(store, rig, workers, report)
+    n_confirm = int(confirm or max(3, preset.replicates))
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    result: dict = {
+        "test": "angle of repose (cylinder lifting)",
+        "route": route,
+        "target": {"angle_deg": target, "sd_deg": target_sd, "n": target_n},
+        "factors": {n: {"name": FACTORS[n][0], "range": list(ranges[n])} for n in FACTORS},
+        "held": held,
+        "base_values": {n: {"value": base[n], "source": sources[n]} for n in FACTORS},
+        "rig": rig.geometry.describe(rig.mix),
+        "geometry": asdict(rig.geometry),
+        "spheres_per_clump": preset.repose_clump_spheres,
+        "preset": preset.name,
+        "assumptions": [
+            "tests.repose.factor_ranges: "
+            + str(
+                dataset.get("assumptions", {}).get(
+                    "tests.repose.factor_ranges", "factor ranges not measured"
+                )
+            ),
+            "the angle is read from the simulated pile's height map (cells of "
+            f"{repose_cell_mm():g} mm), flank between 20 % and 80 % of its height",
+        ],
+    }
+
+    def finish(stage: str) -> dict:
+        result["stopped_after"] = stage
+        result["runs"] = _runs(campaign)
+        result["provenance"] = run_provenance(campaign.outcomes, store)
+        result["wall_time_s"] = time.perf_counter() - started
+        write_json_atomic(out_dir / f"{stage}.json", result)
+        return result
+
+    if route == "doe":
+        scr = screen_stage(campaign, ranges, base)
+        doe.pareto_plot(scr["screening"], out_dir / "pareto.png")
+        result["screen"] = _screen_dict(scr)
+        if last == 0:
+            return finish("screen")
+        asc = ascent_stage(campaign, scr["screening"], ranges, base_held, target)
+        result["ascend"] = _ascent_dict(asc)
+        if last == 1:
+            return finish("ascend")
+        levels = surface_levels(asc, ranges)
+        srf = surface_stage(campaign, levels, base_held)
+        model = srf["model"]
+        _write_surface(model, srf["design"], out_dir)
+        result["surface"] = _surface_dict(srf, levels)
+        if last == 2:
+            return finish("surface")
+        opt = optimise_stage(srf, target, held)
+        point = {**srf["fixed"], **opt["values"]}
+        result["optimise"] = {
+            "values": opt["values"],
+            "predicted_deg": opt["predicted"],
+            "free": opt["free"],
+            "fixed": opt["fixed"],
+            "note": opt["note"],
+            "equivalent_pairs": None
+            if opt["solution_curve"] is None
+            else opt["solution_curve"].to_dict(orient="records"),
+        }
+        if last == 3:
+            return finish("optimize")
+    else:
+        seq = sequential_stage(campaign, ranges, base_held, target)
+        point = seq["point"]
+        model = None
+        result["sequential"] = {k: v for k, v in seq.items() if k != "to_unit"}
+    conf = confirm_stage(campaign, point, n_confirm, target)
+    result["confirm"] = conf
+    if model is not None:
+        half = abs(conf["interval_deg"][1] - conf["mean_deg"])
+        intervals = factor_intervals(model, point, CALIBRATED, half)
+    else:
+        intervals = _sequential_intervals(result["sequential"]["equivalent_pairs"])
+    result["calibrated"] = {
+        n: {
+            "name": FACTORS[n][0],
+            "value": float(point[n]),
+            "interval": intervals.get(n),
+            "study": STUDY_VALUES[n],
+        }
+        for n in CALIBRATED
+    }
+    result["calibrated"]["interval_rule"] = (
+        "the values whose predicted angle lies within the confirmation mean's 95 % half-width "
+        "of the prediction at the optimum, the other factor held"
+        if model is not None
+        else "the range of each factor along the model's target level (the equivalent pairs)"
+    )
+    result["equivalence"] = (
+        "the angle of repose alone does not separate static from rolling friction: every pair "
+        "on the target level (equivalent_pairs) gives the same angle; a second bulk "
+        "observable (e.g. the hopper's discharge) is needed to pick one"
+    )
+    result["runs"] = _runs(campaign)
+    result["provenance"] = run_provenance(campaign.outcomes, store)
+    result["provenance"]["tool"] = f"potatodem {__version__}"
+    result["wall_time_s"] = time.perf_counter() - started
+    final = factor_card(rig.base, {n: point[n] for n in point if n in FACTORS})
+    write_json_atomic(out_dir / RESULT, result)
+    write_text_atomic(out_dir / "contacts.in", material_card_text(final, _card_title(result)))
+    pd.DataFrame(campaign.log).to_csv(out_dir / "runs.csv", index=False)
+    return result
+
+
+def repose_cell_mm() -> float:
+    from potatodem.experiments.repose_angle import CELL_M
+
+    return CELL_M * 1000
+
+
+def _runs(campaign: ReposeCampaign) -> dict:
+    stages = pd.Series([r["stage"] for r in campaign.log], dtype=object)
+    return {
+        "total": len(campaign.log),
+        "by_stage": {k: int(v) for k, v in stages.value_counts().items()},
+        "log": campaign.log,
+    }
+
+
+def _card_title(result) -> str:
+    c = result["calibrated"]
+    return (
+        f"inter-tuber friction from the angle of repose ({result['route']} route): "
+        f"static {c['X5']['value']:.4f}, rolling {c['X6']['value']:.4f}"
+    )
+
+
+def _sequential_intervals(pairs) -> dict:
+    if not pairs:
+        return {}
+    frame = pd.DataFrame(pairs)
+    return {n: [float(frame[n].min()), float(frame[n].max())] for n in frame}
+
+
+def _screen_dict(scr) -> dict:
+    s = scr["screening"]
+    return {
+        "design": scr["design"].reset_index().to_dict(orient="records"),
+        "effects": s.effects.reset_index().to_dict(orient="records"),
+        "significant": s.significant,
+        "model": s.model,
+        "r2": s.r2,
+        "adj_r2": s.adj_r2,
+        "cv_percent": s.cv_percent,
+        "mean": s.mean,
+        "std_dev": s.std_dev,
+    }
+
+
+def _ascent_dict(asc) -> dict:
+    return {
+        "factors": asc["factors"],
+        "significant": asc["significant"],
+        "path": asc["path"].reset_index().to_dict(orient="records"),
+        "centre_step": asc["centre_step"],
+        "note": asc["note"],
+    }
+
+
+def _surface_dict(srf, levels) -> dict:
+    m = srf["model"]
+    return {
+        "levels": {n: list(v) for n, v in levels.items()},
+        "fixed": srf["fixed"],
+        "design": srf["design"].reset_index().to_dict(orient="records"),
+        "anova": m.anova_.reset_index().to_dict(orient="records"),
+        "fit": {
+            "std_dev": m.std_dev_,
+            "mean": m.mean_,
+            "cv_percent": m.cv_percent_,
+            "r2": m.r2_,
+            "adj_r2": m.adj_r2_,
+            "pred_r2": m.pred_r2_,
+            "press": m.press_,
+            "adeq_precision": m.adeq_precision_,
+        },
+        "coded_equation": m.equation("AoR"),
+        "actual_coefficients": m.actual_coefficients(),
+    }
+
+
+def _write_surface(model, design: pd.DataFrame, out_dir: Path) -> None:
+    try:
+        from potatodem.fitting import rsm_report
+    except ImportError:  # pragma: no cover - the report module ships with the package
+        rsm_report = None
+    if rsm_report is not None and hasattr(rsm_report, "write_rsm_outputs"):
+        rsm_report.write_rsm_outputs(model, design, out_dir, "angle_deg")
+    write_text_atomic(out_dir / "surface_design.csv", design.to_csv())
+
+
+def summary(result: dict) -> str:
+    c, conf = result["calibrated"], result["confirm"]
+    lines = [
+        f"angle of repose, {result['route']} route ({result['preset']} preset; {result['rig']})",
+        f"  target {result['target']['angle_deg']:.2f}° (measured, n = {result['target']['n']})",
+    ]
+    for n in CALIBRATED:
+        iv = c[n]["interval"]
+        span = f" [{iv[0]:.4f}, {iv[1]:.4f}]" if iv else ""
+        lines.append(f"  {c[n]['name']}: {c[n]['value']:.4f}{span} (study {c[n]['study']:g})")
+    lines.append(
+        f"  confirmation: {conf['mean_deg']:.2f}° ± {conf['sd_deg']:.2f}° over "
+        f"{len(conf['angles_deg'])} piles, 95 % interval [{conf['interval_deg'][0]:.2f}, "
+        f"{conf['interval_deg'][1]:.2f}]°, error {conf['relative_error_percent']:.2f} % "
+        f"(study {STUDY_VALUES['error_percent']} %)"
+    )
+    lines.append(f"  DEM runs: {result['runs']['total']} ({result['runs']['by_stage']})")
+    lines.append("  " + result["equivalence"])
+    return "\n".join(lines)
+
+
+def stage_summary(result: dict, stage: str) -> str:
+    """A few lines on one DoE stage."""
+    lines = [f"angle of repose, DoE {stage} ({result['preset']} preset; {result['rig']})"]
+    if stage == "screen":
+        s = result["screen"]
+        lines.append(f"  R² {s['r2']:.3f}, adj R² {s['adj_r2']:.3f}, CV {s['cv_percent']:.2f} %")
+        for row in s["effects"]:
+            mark = "**" if row["significant_01"] else ("*" if row["significant_05"] else "")
+            lines.append(
+                f"  {row['index'] if 'index' in row else row.get('factor', '?')}: effect "
+                f"{row['effect']:+.2f}°, p {row['p']:.3g} {mark}"
+            )
+    elif stage == "ascend":
+        a = result["ascend"]
+        for row in a["path"]:
+            values = ", ".join(f"{n} {row[n]:.3f}" for n in a["factors"])
+            lines.append(f"  step {row['step']}: {values}: {row['angle_deg']:.2f}°")
+        lines.append(f"  {a['note']}; the surface is centred on step {a['centre_step']}")
+    elif stage == "surface":
+        f = result["surface"]["fit"]
+        lines.append(
+            f"  R² {f['r2']:.3f}, adj R² {f['adj_r2']:.3f}, pred R² {f['pred_r2']:.3f}, "
+            f"CV {f['cv_percent']:.2f} %, adeq precision {f['adeq_precision']:.2f}"
+        )
+        lines.append("  " + result["surface"]["coded_equation"])
+    elif stage == "optimize":
+        o = result["optimise"]
+        values = ", ".join(f"{n} {v:.4f}" for n, v in o["values"].items())
+        lines.append(f"  {values}: predicted {o['predicted_deg']:.2f}° ({o['note']})")
+    return "\n".join(lines)
