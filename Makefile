@@ -17,7 +17,7 @@ EXECUTOR ?=
 SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: setup liggghts demo test smoke lint format clean benchmark measure shapes \
-	calibrate-restitution calibrate-guide calibrate-friction calibrate-all
+	calibrate-restitution calibrate-guide calibrate-friction calibrate-repose calibrate-all
 
 setup: liggghts $(STAMP)
 
@@ -44,7 +44,8 @@ STAGE_OPTS := --dataset $(DATASET) --preset $(PRESET) --out $(RESULTS)
 CAMPAIGN_OPTS := $(if $(WORKERS),--workers $(WORKERS)) $(if $(RUNS),--runs $(RUNS)) $(EXECUTOR)
 
 # The main job on the bundled dataset: every stage in the order of the workflow.
-demo: setup measure shapes calibrate-restitution calibrate-guide calibrate-friction
+demo: setup measure shapes calibrate-restitution calibrate-guide calibrate-friction \
+	calibrate-repose
 	@echo "results: $(RESULTS)"
 
 # Batch stages (one run store: finished runs are reused by every stage and rerun). Stages
@@ -66,7 +67,13 @@ calibrate-friction: setup calibrate-restitution
 	$(POTATODEM) calibrate friction --mode sliding $(STAGE_OPTS) $(CAMPAIGN_OPTS)
 	$(POTATODEM) calibrate friction --mode rolling $(STAGE_OPTS) $(CAMPAIGN_OPTS)
 
-calibrate-all: calibrate-restitution calibrate-guide calibrate-friction
+# Inter-tuber friction from the angle of repose (the study's DoE route; ROUTE=sequential for
+# the Gaussian-process one); it uses the tuber-steel and tuber-tuber results above.
+ROUTE ?= doe
+calibrate-repose: setup calibrate-restitution calibrate-guide calibrate-friction
+	$(POTATODEM) calibrate repose --route $(ROUTE) $(STAGE_OPTS) $(CAMPAIGN_OPTS)
+
+calibrate-all: calibrate-restitution calibrate-guide calibrate-friction calibrate-repose
 
 test: setup
 	$(BIN)/python -m pytest

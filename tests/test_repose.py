@@ -42,14 +42,36 @@ def test_the_cylinder_mesh_is_an_open_tube_with_inward_normals():
 
 
 def test_the_preset_scales_cylinder_plate_and_count_together():
-    assert {p.repose_scale for p in PRESETS.values()} == {0.35, 0.6, 1.0}
+    assert {p.repose_scale for p in PRESETS.values()} == {0.7, 1.0}
     paper = repose.ReposeGeometry.from_preset(get_preset("paper"))
     assert (paper.inner_diameter_m, paper.height_m, paper.plate_size_m) == (0.3, 0.55, 1.0)
-    assert paper.n_clumps == 1000 and paper.lift_speed_m_s == 0.05
+    assert paper.n_clumps == 1000 and paper.lift_speed_m_s == 0.05 and paper.symmetry == 1
+    quick = repose.ReposeGeometry.from_preset(get_preset("quick"))
+    assert quick.inner_diameter_m == 0.3 and quick.symmetry == 4 and quick.n_clumps == 250
     smoke = repose.ReposeGeometry.from_preset(SMOKE)
-    assert smoke.inner_diameter_m == pytest.approx(0.35 * 0.3)
-    assert smoke.height_m == pytest.approx(0.35 * 0.55)
-    assert smoke.n_clumps == round(1000 * 0.35**3)
+    assert smoke.inner_diameter_m == pytest.approx(0.7 * 0.3)
+    assert smoke.height_m == pytest.approx(0.7 * 0.55)
+    assert smoke.n_clumps == round(1000 * 0.7**3 / 4) and smoke.sweep_deg == 90.0
+
+
+def test_a_quarter_rig_has_mirror_planes_a_quarter_tube_and_a_quarter_plate(small_mix):
+    g = repose.ReposeGeometry.from_preset(SMOKE)
+    spec = repose.repose_spec(study_card(), small_mix, g, SMOKE, "quarter")
+    deck = spec.deck
+    # frictionless mirrors: normal force only, no tangential and no rolling model
+    for plane in ("xplane", "yplane"):
+        line = re.search(rf"fix +\S+ all wall/gran .* {plane} 0\.0", deck).group(0)
+        assert "tangential off" in line and "rolling_friction" not in line
+    tube = geometry.read_stl(spec.inputs["cylinder.stl"])
+    angles = np.degrees(np.arctan2(tube.points[:, 1], tube.points[:, 0]))
+    assert angles.min() == pytest.approx(0.0, abs=1e-9) and angles.max() == pytest.approx(90.0)
+    plate = geometry.read_stl(spec.inputs["plate.stl"]).points
+    assert plate[:, 0].min() == pytest.approx(0.0) and plate[:, 1].min() == pytest.approx(0.0)
+    # the fill region keeps off the mirrors
+    block = re.search(r"region fill_quarter block (\S+) \S+ (\S+)", deck)
+    assert float(block.group(1)) > 0 and float(block.group(2)) > 0
+    assert "region fill intersect 2 fill_tube fill_quarter" in deck
+    assert "a quarter of it between two frictionless mirror planes" in spec.parameters["scaled"]
 
 
 def test_the_deck_fills_settles_lifts_and_settles_again(small_mix):
@@ -74,9 +96,10 @@ def test_the_deck_fills_settles_lifts_and_settles_again(small_mix):
     ]
     assert order == sorted(order)
     # the fill region lies inside the cylinder, the box holds the lifted cylinder
-    region = re.search(r"region fill cylinder z 0 0 (\S+) (\S+) (\S+)", deck)
+    region = re.search(r"region fill_tube cylinder z 0 0 (\S+) (\S+) (\S+)", deck)
     assert float(region.group(1)) < g.inner_diameter_m / 2
-    assert float(region.group(3)) < g.height_m
+    # the region may reach above the rim (the clumps fall into the tube), not beyond 2 heights
+    assert float(region.group(3)) <= repose.MAX_FILL_HEIGHTS * g.height_m + 1e-12
     box = [
         float(v) for v in re.search(r"region +domain block (.*) units box", deck).group(1).split()
     ]
@@ -84,7 +107,10 @@ def test_the_deck_fills_settles_lifts_and_settles_again(small_mix):
     # the time step resolves an impact from the top of the fill region
     fall = np.sqrt(2 * float(region.group(3)) / repose.GRAVITY_M_S2)
     expected = study_card().time_step(
-        small_mix.min_radius_m(), SMOKE.time_step_fraction, impact_speed_m_s=9.81 * fall
+        small_mix.min_radius_m(),
+        SMOKE.time_step_fraction,
+        impact_speed_m_s=9.81 * fall,
+        steps_per_contact=repose.BULK_STEPS_PER_CONTACT,
     )
     assert spec.parameters["time_step_s"] == pytest.approx(expected)
     assert "tuber diameters across" in spec.parameters["scaled"]

@@ -549,5 +549,9 @@ def runs_clean(runs, everything, older_than_days, yes):
     click.echo(f"removed {removed} runs ({summary}) from {store.root}{note}")
 
 
+from potatodem import cli_repose  # noqa: E402  (registers repose, doe stages, calibrate repose)
+
+cli_repose.register()
+
 if __name__ == "__main__":  # pragma: no cover
     main()

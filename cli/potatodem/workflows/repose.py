@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -44,6 +45,7 @@ from potatodem.errors import PotatodemError
 from potatodem.experiments import repose
 from potatodem.fitting import doe
 from potatodem.materials import MaterialCard, card_from_dataset, check_range
+from potatodem.plots import pareto_plot
 from potatodem.presets import Preset
 from potatodem.shapes.mix import ClumpMix, mix_from_dataset
 from potatodem.workflows.common import material_card_text, run_provenance
@@ -61,6 +63,7 @@ CALIBRATED = ("X5", "X6")  # what this calibration writes into the card
 HELD = "X2"  # held at the measured value in the optimisation, as the study does
 STUDY_VALUES = {"X5": 0.453, "X6": 0.024, "angle_deg": 26.4, "error_percent": 1.27}
 SURFACE_FACTORS = 3
+SURFACE = ("X2", "X5", "X6")  # the study's Box-Behnken factors
 ASCENT_STEPS = 4  # path steps after the centre
 ASCENT_STEP_FRACTION = 0.25  # of each factor's range per step
 CONFIRM_SEED = 1000  # confirmation replicates take seeds from here
@@ -224,10 +227,15 @@ def screen_stage(campaign: ReposeCampaign, ranges, base, seed0: int = 0) -> dict
 def ascent_stage(
     campaign: ReposeCampaign, screening, ranges, base, target: float, seed0: int = 100
 ) -> dict:
-    """The steepest path from the design centre over the three largest effects."""
+    """The steepest path from the design centre over the surface factors (X2, X5, X6).
+
+    The surface takes the study's three factors whatever the screen ranks first, since X5
+    and X6 are what this calibration writes and X2 is held in the optimisation; the result
+    says whether the screen's three largest effects are the same three.
+    """
     effects = screening.effects["effect"]
-    chosen = list(effects.abs().sort_values(ascending=False).index[:SURFACE_FACTORS])
-    chosen = sorted(chosen, key=lambda n: int(n[1:]))
+    largest = list(effects.abs().sort_values(ascending=False).index[:SURFACE_FACTORS])
+    chosen = list(SURFACE)
     centre = {n: 0.5 * (ranges[n][0] + ranges[n][1]) for n in chosen}
     step = {n: ASCENT_STEP_FRACTION * (ranges[n][1] - ranges[n][0]) for n in chosen}
     centre_response = float(screening.mean)
@@ -248,6 +256,8 @@ def ascent_stage(
     chosen_point = path.loc[k].to_dict()
     return {
         "factors": chosen,
+        "largest_effects": largest,
+        "screen_agrees": sorted(largest) == sorted(chosen),
         "significant": screening.significant,
         "path": path.assign(angle_deg=angles),
         "bracket": found,
@@ -282,8 +292,29 @@ def surface_stage(campaign: ReposeCampaign, levels, base, seed0: int = 200) -> d
 def optimise_stage(surface: dict, target: float, held: dict[str, float]) -> dict:
     model = surface["model"]
     fixed = {n: v for n, v in held.items() if n in model.factor_names_}
-    solution = doe.optimise_to_target(model, target, fixed=fixed)
+    try:
+        solution = doe.optimise_to_target(model, target, fixed=fixed)
+    except PotatodemError as exc:  # the box misses the target: its nearest point, said so
+        solution = _nearest_point(model, target, fixed)
+        solution["note"] = f"{exc}; the design point nearest to it is taken"
+        solution["reached"] = False
+    else:
+        solution["reached"] = True
     return {**solution, "fixed": fixed}
+
+
+def _nearest_point(model, target: float, fixed: dict[str, float]) -> dict:
+    names = model.factor_names_
+    levels = dict(model.factors)
+    free = [n for n in names if n not in fixed]
+    axes = [np.linspace(levels[n][0], levels[n][2], 41) for n in free]
+    grid = np.array(np.meshgrid(*axes, indexing="ij")).reshape(len(free), -1).T
+    rows = np.array([[fixed[n] if n in fixed else g[free.index(n)] for n in names] for g in grid])
+    predicted = model.predict(rows)
+    k = int(np.argmin(np.abs(predicted - target)))
+    values = {n: float(rows[k, j]) for j, n in enumerate(names)}
+    return {"values": values, "predicted": float(predicted[k]), "free": free,
+            "solution_curve": None}  # fmt: skip
 
 
 def confirm_stage(
@@ -329,6 +360,7 @@ def factor_intervals(model, point: dict, names, half_width_deg: float) -> dict:
 
 
 def _gp(X: np.ndarray, y: np.ndarray):
+    from sklearn.exceptions import ConvergenceWarning
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
@@ -336,7 +368,9 @@ def _gp(X: np.ndarray, y: np.ndarray):
         length_scale=[0.5, 0.5], length_scale_bounds=(0.05, 20.0), nu=2.5
     ) + WhiteKernel(4.0, (1e-2, 50.0))
     gp = GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=4, random_state=0)
-    return gp.fit(X, y)
+    with warnings.catch_warnings():  # a noise level at its bound is a fit, not a failure
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        return gp.fit(X, y)
 
 
 def sequential_stage(
@@ -485,7 +519,7 @@ def calibrate_repose(
 
     if route == "doe":
         scr = screen_stage(campaign, ranges, base)
-        doe.pareto_plot(scr["screening"], out_dir / "pareto.png")
+        pareto_plot(scr["screening"], out_dir / "pareto.png")
         result["screen"] = _screen_dict(scr)
         if last == 0:
             return finish("screen")
@@ -507,6 +541,7 @@ def calibrate_repose(
             "predicted_deg": opt["predicted"],
             "free": opt["free"],
             "fixed": opt["fixed"],
+            "reached": opt["reached"],
             "note": opt["note"],
             "equivalent_pairs": None
             if opt["solution_curve"] is None
@@ -552,7 +587,10 @@ def calibrate_repose(
     result["wall_time_s"] = time.perf_counter() - started
     final = factor_card(rig.base, {n: point[n] for n in point if n in FACTORS})
     write_json_atomic(out_dir / RESULT, result)
-    write_text_atomic(out_dir / "contacts.in", material_card_text(final, _card_title(result)))
+    how = f"angle of repose, {route} route, {preset.name} preset"
+    calibrated = [(FACTORS[n][0], float(point[n]), how) for n in CALIBRATED]
+    text = material_card_text(final, _card_title(result), calibrated)
+    write_text_atomic(out_dir / "contacts.in", text)
     pd.DataFrame(campaign.log).to_csv(out_dir / "runs.csv", index=False)
     return result
 
@@ -605,6 +643,8 @@ def _screen_dict(scr) -> dict:
 def _ascent_dict(asc) -> dict:
     return {
         "factors": asc["factors"],
+        "largest_effects": asc["largest_effects"],
+        "screen_agrees": asc["screen_agrees"],
         "significant": asc["significant"],
         "path": asc["path"].reset_index().to_dict(orient="records"),
         "centre_step": asc["centre_step"],

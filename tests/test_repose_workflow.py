@@ -1,0 +1,134 @@
+"""Inter-tuber friction from the angle of repose: factor mapping, the DoE chain, the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from helpers import study_card
+from potatodem.cli import main
+from potatodem.datasets import load_dataset
+from potatodem.errors import PotatodemError
+from potatodem.presets import get_preset
+from potatodem.workflows import repose as workflow
+
+
+def test_each_factor_sets_its_pair_of_the_card():
+    card = workflow.factor_card(study_card(), {"X2": 0.41, "X5": 0.52, "X6": 0.03, "X4": 0.6})
+    assert card.pair("friction", "potato", "steel") == 0.41
+    assert card.pair("friction", "potato", "potato") == 0.52
+    assert card.pair("rolling_friction", "potato", "potato") == 0.03
+    assert card.pair("restitution", "potato", "potato") == 0.6
+    # the cut-face flesh follows the potato's values
+    assert card.pair("friction", "flesh", "potato") == 0.52
+    with pytest.raises(PotatodemError, match="no contact factor 'X9'"):
+        workflow.factor_card(study_card(), {"X9": 0.1})
+
+
+def test_the_bundled_ranges_are_read_and_labelled_assumed():
+    dutch15 = load_dataset("dutch15")
+    ranges = workflow.factor_ranges(dutch15)
+    assert set(ranges) == set(workflow.FACTORS)
+    assert all(low < high for low, high in ranges.values())
+    # the study's calibrated values lie inside the assumed ranges
+    assert ranges["X5"][0] < 0.453 < ranges["X5"][1] and ranges["X6"][0] < 0.024 < ranges["X6"][1]
+    assert "Table 3" in dutch15.get("assumptions")["tests.repose.factor_ranges"]
+    assert workflow.measured_angle(dutch15) == (26.7, None, 10)
+
+
+def synthetic_angle(point: dict) -> float:
+    """A smooth made-up response: rises with X5 and X6, a little with X2, curved in X5."""
+    return (
+        12.0
+        + 30.0 * point["X5"]
+        - 12.0 * (point["X5"] - 0.5) ** 2
+        + 60.0 * point["X6"]
+        + 4.0 * point["X2"]
+        + 1.0 * point["X1"]
+    )
+
+
+@pytest.fixture
+def synthetic_campaign(monkeypatch):
+    """Repose runs replaced by the synthetic response (the chain's logic without LIGGGHTS)."""
+
+    def angles(self, points, seeds, stage):
+        rng = np.random.default_rng(len(self.log))
+        out = np.array([synthetic_angle(p) + rng.normal(0.0, 0.05) for p in points])
+        for p, s, a in zip(points, seeds, out, strict=True):
+            self.log.append({"stage": stage, **p, "seed": s, "angle_deg": float(a), "run": "x"})
+        return out
+
+    monkeypatch.setattr(workflow.ReposeCampaign, "angles", angles)
+    monkeypatch.setattr(workflow, "run_provenance", lambda outcomes, store: {"runs": {}})
+    monkeypatch.setattr(workflow.engine, "executable", lambda: "liggghts")
+
+
+def test_the_doe_chain_finds_the_pair_that_gives_the_target(synthetic_campaign, tmp_path):
+    dutch15 = load_dataset("dutch15")
+    result = workflow.calibrate_repose(
+        dutch15, get_preset("smoke"), None, tmp_path, results_dir=None, route="doe"
+    )
+    assert result["runs"]["by_stage"] == {"screen": 12, "ascend": 5, "surface": 17, "confirm": 3}
+    # X5 and X6 dominate the screen; the surface takes X2, X5, X6 with X2 held at 0.445
+    assert set(result["screen"]["significant"][:2]) == {"X5", "X6"}
+    assert result["ascend"]["factors"] == ["X2", "X5", "X6"]
+    assert result["optimise"]["values"]["X2"] == pytest.approx(0.445)
+    point = {**result["confirm"]["point"]}
+    assert synthetic_angle(point) == pytest.approx(26.7, abs=0.1)
+    assert result["confirm"]["relative_error_percent"] < 1.0
+    assert result["surface"]["fit"]["r2"] > 0.99
+    # every pair on the solution curve gives the target too: the equivalence is reported
+    pairs = result["optimise"]["equivalent_pairs"]
+    assert len(pairs) > 3
+    for pair in pairs:
+        assert synthetic_angle({**point, **pair}) == pytest.approx(26.7, abs=0.2)
+    for name in ("X5", "X6"):
+        low, high = result["calibrated"][name]["interval"]
+        assert low <= result["calibrated"][name]["value"] <= high
+    assert (tmp_path / "result.json").exists() and (tmp_path / "pareto.png").exists()
+    card = (tmp_path / "contacts.in").read_text()
+    assert "calibrated: tuber–tuber static friction" in card
+
+
+def test_a_stage_stops_the_chain_and_writes_what_it_has(synthetic_campaign, tmp_path):
+    result = workflow.calibrate_repose(
+        load_dataset("dutch15"), get_preset("smoke"), None, tmp_path, until="ascend"
+    )
+    assert result["stopped_after"] == "ascend" and "surface" not in result
+    assert json.loads((tmp_path / "ascend.json").read_text())["ascend"]["factors"]
+    assert not (tmp_path / "contacts.in").exists()
+
+
+def test_the_sequential_route_needs_fewer_runs_on_the_same_response(synthetic_campaign, tmp_path):
+    result = workflow.calibrate_repose(
+        load_dataset("dutch15"), get_preset("smoke"), None, tmp_path, route="sequential"
+    )
+    runs = result["runs"]["by_stage"]
+    assert runs["sequential"] <= workflow.SEQUENTIAL_MAX and runs["confirm"] == 3
+    assert synthetic_angle(result["confirm"]["point"]) == pytest.approx(26.7, abs=0.5)
+    assert result["sequential"]["equivalent_pairs"]
+
+
+def test_a_bad_factor_setting_is_one_line_and_exit_2():
+    result = CliRunner().invoke(main, ["repose", "run", "--preset", "smoke", "--set", "X9=0.4"])
+    assert result.exit_code == 2
+    assert "X9=0.4" in result.output and "Traceback" not in result.output
+    result = CliRunner().invoke(main, ["repose", "run", "--preset", "smoke", "--set", "X5=lots"])
+    assert result.exit_code == 2 and "'lots' is not a number" in result.output
+
+
+@pytest.mark.liggghts
+def test_a_smoke_repose_run_gives_a_finite_angle_with_an_interval(tmp_path):
+    out, runs = tmp_path / "out", tmp_path / "runs"
+    args = ["repose", "run", "--preset", "smoke", "--seeds", "2", "--out", str(out)]
+    result = CliRunner().invoke(main, [*args, "--runs", str(runs), "--quiet", "--json"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.output[result.output.index("{") :])
+    assert np.isfinite(data["angle_deg"]) and 0 < data["angle_deg"] < 60
+    low, high = data["interval_deg"]
+    assert low < data["angle_deg"] < high
+    for picture in data["pictures"]:
+        assert (out / "repose-run" / picture).stat().st_size > 5000
