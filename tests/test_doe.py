@@ -50,6 +50,23 @@ def test_the_12_run_plackett_burman_is_orthogonal_and_balanced():
     assert set(design["X6"]) == {0.01, 0.05}
 
 
+def test_the_plackett_burman_is_pydoe3s_table_in_plackett_and_burmans_form():
+    import pyDOE3
+
+    design = plackett_burman(SIX_CONTACT_FACTORS)
+    coded = design[[c for c in design.columns if c.endswith("_coded")]].to_numpy()
+    library = pyDOE3.pbdesign(11)
+    np.testing.assert_array_equal(coded, -library[:, ::-1])  # the same runs, columns reversed
+    generator = coded[0]
+    for shift in range(11):  # each run the previous one shifted right: the cyclic generator
+        np.testing.assert_array_equal(coded[shift], np.roll(generator, shift))
+    for name, (low, high) in SIX_CONTACT_FACTORS.items():
+        np.testing.assert_array_equal(
+            design[name], np.where(design[f"{name}_coded"] > 0, high, low)
+        )
+    assert (np.abs(coded.T @ library) == 12).sum() == 11  # each column is one of pyDOE3's
+
+
 def test_screening_finds_exactly_the_two_real_effects():
     design = plackett_burman(SIX_CONTACT_FACTORS)
     noise = np.random.default_rng(3).normal(0.0, 0.05, len(design))
@@ -113,6 +130,26 @@ def test_box_behnken_has_12_edge_midpoints_and_5_centres():
     assert len({tuple(row) for row in edges}) == 12
     np.testing.assert_array_equal(coded.sum(axis=0), 0)
     assert set(design["X2"]) == {0.35, 0.445, 0.54}
+
+
+def test_box_behnken_is_pydoe3s_and_orthogonal_and_balanced():
+    import pyDOE3
+
+    design = box_behnken(SURFACE_FACTORS)
+    coded = design[CODED].to_numpy()
+    np.testing.assert_array_equal(coded, pyDOE3.bbdesign(3, center=5))
+    for column in coded.T:  # balanced: 4 runs low, 4 high, 9 at the centre level
+        assert (column == -1).sum() == 4 and (column == 1).sum() == 4 and (column == 0).sum() == 9
+    a, b, c = coded.T
+    linear_and_interactions = np.column_stack([a, b, c, a * b, a * c, b * c])
+    gram = linear_and_interactions.T @ linear_and_interactions
+    np.testing.assert_array_equal(gram, np.diag([8, 8, 8, 4, 4, 4]))  # mutually orthogonal
+    squares = coded**2  # each square is orthogonal to every linear and interaction column
+    np.testing.assert_array_equal(linear_and_interactions.T @ (squares - squares.mean(0)), 0)
+    assert len(box_behnken(SURFACE_FACTORS, centre_points=3)) == 15
+    assert len(box_behnken(SURFACE_FACTORS, centre_points=0)) == 12
+    with pytest.raises(PotatodemError, match="centre_points"):
+        box_behnken(SURFACE_FACTORS, centre_points=-1)
 
 
 def test_the_quadratic_surface_recovers_known_coefficients_with_r2_of_1():
@@ -234,3 +271,11 @@ def test_the_anova_agrees_with_statsmodels_type3_to_1e_6():
     assert model.r2_ == pytest.approx(0.9995379649280056, rel=1e-9)
     assert model.adj_r2_ == pytest.approx(0.9989439198354414, rel=1e-9)
     assert model.coef_[0] == pytest.approx(25.985, rel=1e-9)
+
+
+def test_a_constant_response_has_nothing_to_screen_or_fit():
+    design = plackett_burman(SIX_CONTACT_FACTORS)
+    with pytest.raises(PotatodemError, match="nothing to screen"):
+        screen(design, [26.0] * 12)
+    with pytest.raises(PotatodemError, match="nothing to fit"):
+        QuadraticRSM(factors=SURFACE_FACTORS).fit(box_behnken(SURFACE_FACTORS), [26.0] * 17)

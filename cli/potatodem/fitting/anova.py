@@ -3,7 +3,8 @@
 Plain numpy + scipy rather than statsmodels: every quantity here (partial sums of squares, lack
 of fit against replicated points, PRESS, adequate precision) is a few lines of linear algebra,
 statsmodels has no lack-of-fit or adequate-precision table, and one fewer dependency keeps the
-CLI install light. The tests check the numbers against closed forms.
+CLI install light. The tests check the numbers against closed forms, and (tests/test_doe_analyze.py)
+against statsmodels' OLS, Type III ANOVA and influence measures on textbook data sets.
 """
 
 from __future__ import annotations
@@ -37,6 +38,11 @@ def f_row(sum_of_squares: float, df: int, error_mean_square: float, error_df: in
     return {"sum_of_squares": sum_of_squares, "df": df, "mean_square": mean_square, "F": f, "p": p}
 
 
+def cv_percent(std_dev: float, mean: float) -> float:
+    """Coefficient of variation, % of the mean (NaN for a zero mean)."""
+    return 100.0 * std_dev / abs(mean) if mean != 0 else float("nan")
+
+
 def pure_error(points: np.ndarray, y: np.ndarray) -> tuple[float, int]:
     """Sum of squares and df of the scatter among runs at identical design points."""
     _, group = np.unique(np.round(points, 12), axis=0, return_inverse=True)
@@ -46,6 +52,21 @@ def pure_error(points: np.ndarray, y: np.ndarray) -> tuple[float, int]:
         members = y[group == g]
         ss += float(np.sum((members - members.mean()) ** 2))
     return ss, int(len(y) - len(np.unique(group)))
+
+
+def aliased_terms(full: np.ndarray, names: list[str]) -> list[str]:
+    """Names of the columns of ``full`` that are linear combinations of the columns before them
+    (e.g. ``A²`` when A has only two levels: it is then the intercept column)."""
+    scale = np.linalg.norm(full, axis=0)
+    scaled = full / np.where(scale > 0, scale, 1.0)
+    aliased, kept = [], []
+    for k, name in enumerate(names):
+        trial = scaled[:, [*kept, k]]
+        if scale[k] == 0 or np.linalg.matrix_rank(trial) <= len(kept):
+            aliased.append(name)
+        else:
+            kept.append(k)
+    return aliased
 
 
 def term_anova(
@@ -64,8 +85,16 @@ def term_anova(
     if n <= n_terms + 1:
         raise PotatodemError(f"{n_terms} terms and an intercept need more than {n_terms + 1} runs")
     full = np.column_stack([np.ones(n), features])
+    aliased = aliased_terms(full, ["intercept", *term_names])
+    if aliased:
+        raise PotatodemError(
+            f"the design cannot estimate {', '.join(aliased)}: aliased with the terms before "
+            f"{'it' if len(aliased) == 1 else 'them'}"
+        )
     coef, ss_residual = least_squares(full, y)
     ss_total = float(np.sum((y - y.mean()) ** 2))
+    if ss_total == 0:
+        raise PotatodemError(f"the response is {y[0]:g} in every run: there is nothing to fit")
     df_residual = n - n_terms - 1
     ms_residual = ss_residual / df_residual
 
@@ -87,7 +116,12 @@ def term_anova(
 
     fitted = full @ coef
     leverage = np.einsum("ij,ji->i", full, np.linalg.pinv(full))
-    press = float(np.sum(((y - fitted) / (1.0 - leverage)) ** 2))
+    # A run with leverage 1 is fitted exactly whatever its value: PRESS is undefined (N/A).
+    press = (
+        float(np.sum(((y - fitted) / (1.0 - leverage)) ** 2))
+        if np.all(1.0 - leverage > 1e-9)
+        else float("nan")
+    )
     std_dev = float(np.sqrt(ms_residual))
     n_params = n_terms + 1
     # Design-Expert: signal (range of predictions) over the mean prediction standard error.
@@ -97,7 +131,7 @@ def term_anova(
         "fitted": fitted,
         "std_dev": std_dev,
         "mean": float(y.mean()),
-        "cv_percent": 100.0 * std_dev / abs(float(y.mean())),
+        "cv_percent": cv_percent(std_dev, float(y.mean())),
         "r2": 1.0 - ss_residual / ss_total,
         "adj_r2": 1.0 - ms_residual / (ss_total / (n - 1)),
         "pred_r2": 1.0 - press / ss_total,

@@ -4,9 +4,12 @@ Plackett-Burman screening → steepest ascent → Box-Behnken response surface �
 target response. The response is a callable of the natural factor values or a table column;
 nothing here runs LIGGGHTS. Coded units are −1 / 0 / +1; natural units are the factors' own.
 
-The two designs are built from their textbook generators (Plackett & Burman 1946, the 12-run
-row ``+ + − + + + − − − + −``; Box & Behnken 1960, the three-factor edge-midpoint design) rather
-than pyDOE3, which is not a dependency: the tests prove both orthogonal and balanced.
+The two designs come from pyDOE3: ``pbdesign(11)`` for the 12-run Plackett-Burman (Plackett &
+Burman 1946) and ``bbdesign(3, center=…)`` for the three-factor Box-Behnken (Box & Behnken
+1960). pyDOE3 writes the 12-run matrix in Paley's cyclic form; its columns reversed and signs
+flipped are Plackett & Burman's own table (the cyclic shifts of ``+ + − + + + − − − + −``, then
+the all-minus run), so the factors take its first columns and the runs its published order.
+The tests prove both designs orthogonal and balanced.
 """
 
 from __future__ import annotations
@@ -20,9 +23,10 @@ import pandas as pd
 from scipy import optimize
 
 from potatodem.errors import PotatodemError
-from potatodem.fitting.anova import f_row, term_anova
+from potatodem.fitting.anova import cv_percent, f_row, term_anova
 
-PB12_GENERATOR = (1, 1, -1, 1, 1, 1, -1, -1, -1, 1, -1)
+PB12_GENERATOR = (1, 1, -1, 1, 1, 1, -1, -1, -1, 1, -1)  # Plackett & Burman's first run
+PB12_COLUMNS = 11
 SIGNIFICANCE_LEVELS = (0.05, 0.01)
 CODED_SUFFIX = "_coded"
 TERM_LETTERS = "ABCDEFGHJKLMNPQRSTUVWXYZ"  # Design-Expert skips I and O
@@ -45,12 +49,10 @@ def plackett_burman(factors: Mapping[str, tuple[float, float]], runs: int = 12) 
     """
     if runs != 12:
         raise PotatodemError(f"only the 12-run Plackett-Burman design is built, not {runs}")
-    n_columns = len(PB12_GENERATOR)
-    if not 1 <= len(factors) <= n_columns:
+    if not 1 <= len(factors) <= PB12_COLUMNS:
         raise PotatodemError(f"a 12-run Plackett-Burman takes 1 to 11 factors, not {len(factors)}")
-    generator = np.array(PB12_GENERATOR)
-    coded = np.array([np.roll(generator, shift) for shift in range(n_columns)])
-    coded = np.vstack([coded, -np.ones(n_columns, dtype=int)])
+    coded = _pb12_matrix()
+    n_columns = coded.shape[1]
     names = list(factors)
     dummies = [f"dummy{k + 1}" for k in range(n_columns - len(names))]
     table = {}
@@ -63,6 +65,16 @@ def plackett_burman(factors: Mapping[str, tuple[float, float]], runs: int = 12) 
     design.attrs = {"factors": {k: tuple(map(float, v)) for k, v in factors.items()}}
     design.attrs["dummies"] = dummies
     return design
+
+
+def _pb12_matrix() -> np.ndarray:
+    """Plackett & Burman's 12 × 11 table, from pyDOE3's cyclic Hadamard construction."""
+    import pyDOE3  # imported where a design is built: it loads much of scipy
+
+    table = -np.rint(pyDOE3.pbdesign(PB12_COLUMNS)).astype(int)[:, ::-1]
+    if tuple(table[0]) != PB12_GENERATOR:  # a pyDOE3 that builds another (equivalent) table
+        raise PotatodemError("pyDOE3's 12-run Plackett-Burman is not the table this run order uses")
+    return table
 
 
 def _responses(design: pd.DataFrame, response, factor_names: Sequence[str]) -> np.ndarray:
@@ -140,6 +152,8 @@ def screen(design: pd.DataFrame, response) -> ScreeningResult:
     error_df = len(dummies)
     error_ms = float(np.sum(dummy_ss) / error_df)
     ss_total = float(np.sum((y - y.mean()) ** 2))
+    if ss_total == 0:
+        raise PotatodemError(f"the response is {y[0]:g} in every run: there is nothing to screen")
     effect_se = np.sqrt(4.0 * error_ms / n)
     rows = {}
     for name, (effect, ss) in real.items():
@@ -169,7 +183,7 @@ def screen(design: pd.DataFrame, response) -> ScreeningResult:
         model=f_row(ss_model, len(factor_names), ms_residual, df_residual),
         r2=ss_model / ss_total,
         adj_r2=1.0 - ms_residual / (ss_total / (n - 1)),
-        cv_percent=100.0 * std_dev / abs(float(y.mean())),
+        cv_percent=cv_percent(std_dev, float(y.mean())),
         mean=float(y.mean()),
         std_dev=std_dev,
         error_df=error_df,
@@ -271,14 +285,12 @@ def box_behnken(
     names = list(factors)
     if len(names) != 3:
         raise PotatodemError(f"the Box-Behnken design here takes 3 factors, not {len(names)}")
-    rows = []
-    for i, j in itertools.combinations(range(3), 2):
-        for a, b in itertools.product((-1, 1), repeat=2):
-            row = [0, 0, 0]
-            row[i], row[j] = a, b
-            rows.append(row)
-    rows += [[0, 0, 0]] * centre_points
-    coded = np.array(rows, dtype=int)
+    if centre_points < 0:
+        raise PotatodemError(f"centre_points must be 0 or more, not {centre_points}")
+    import pyDOE3  # imported where a design is built: it loads much of scipy
+
+    # Pairs (A, B), (A, C), (B, C), each at (−, −), (−, +), (+, −), (+, +); then the centres.
+    coded = np.rint(pyDOE3.bbdesign(3, center=centre_points)).astype(int)
     table = {}
     for j, name in enumerate(names):
         table[name] = to_natural(coded[:, j], *factors[name])
@@ -298,6 +310,19 @@ def quadratic_terms(n_factors: int) -> list[tuple[str, tuple[int, ...]]]:
     ]
     terms += [(letters[i] + "²", (i, i)) for i in range(n_factors)]
     return terms
+
+
+MODELS = ("linear", "quadratic")
+
+
+def dropped_terms(n_factors: int, model: str = "quadratic") -> list[str]:
+    """The terms of the full quadratic that ``model`` leaves out: none for ``quadratic``, the
+    interactions and squares for ``linear`` (pass as ``QuadraticRSM(drop=…)``)."""
+    if model not in MODELS:
+        raise PotatodemError(f"no model named '{model}' (one of {', '.join(MODELS)})")
+    if model == "quadratic":
+        return []
+    return [name for name, idx in quadratic_terms(n_factors) if len(idx) > 1]
 
 
 def _features(coded: np.ndarray, terms) -> np.ndarray:
