@@ -89,7 +89,7 @@ def test_the_doe_chain_finds_the_pair_that_gives_the_target(synthetic_campaign, 
         low, high = result["calibrated"][name]["interval"]
         assert low <= result["calibrated"][name]["value"] <= high
     assert (tmp_path / "result.json").exists() and (tmp_path / "pareto.png").exists()
-    card = (tmp_path / "contacts.in").read_text()
+    card = (tmp_path / workflow.CARD).read_text()
     assert "calibrated: tuber–tuber static friction" in card
 
 
@@ -99,7 +99,7 @@ def test_a_stage_stops_the_chain_and_writes_what_it_has(synthetic_campaign, tmp_
     )
     assert result["stopped_after"] == "ascend" and "surface" not in result
     assert json.loads((tmp_path / "ascend.json").read_text())["ascend"]["factors"]
-    assert not (tmp_path / "contacts.in").exists()
+    assert not (tmp_path / workflow.CARD).exists()
 
 
 def test_the_sequential_route_needs_fewer_runs_on_the_same_response(synthetic_campaign, tmp_path):

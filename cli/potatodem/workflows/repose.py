@@ -72,6 +72,7 @@ SEQUENTIAL_START = 4  # initial runs of the sequential route (corners of a Latin
 SEQUENTIAL_MAX = 16
 SEQUENTIAL_TOLERANCE_DEG = 0.3
 RESULT = "result.json"
+CARD = "material-card.liggghts"
 STAGES = ("screen", "ascend", "surface", "optimize", "confirm")
 
 
@@ -465,8 +466,9 @@ def calibrate_repose(
     """Calibrate inter-tuber static and rolling friction to the measured angle of repose.
 
     ``until`` stops the DoE route after a stage (``STAGES``); the earlier stages' runs come
-    from the run store when they were run before. Writes ``result.json`` (and, once
-    confirmed, the include file ``contacts.in``) into ``out_dir``.
+    from the run store when they were run before. Writes ``result.json`` into ``out_dir``
+    and, once confirmed, the include file ``material-card.liggghts`` and the last pile's
+    pictures.
     """
     started = time.perf_counter()
     if route not in ("doe", "sequential"):
@@ -590,7 +592,15 @@ def calibrate_repose(
     how = f"angle of repose, {route} route, {preset.name} preset"
     calibrated = [(FACTORS[n][0], float(point[n]), how) for n in CALIBRATED]
     text = material_card_text(final, _card_title(result), calibrated)
-    write_text_atomic(out_dir / "contacts.in", text)
+    write_text_atomic(out_dir / CARD, text)
+    from potatodem.workflows.repose_run import plot_profiles, render_pile
+
+    if campaign.outcomes:
+        pile = campaign.outcomes[-1].result["observables"]  # the last confirmation pile
+        plot_profiles(pile, out_dir / "confirmation-profile.png")
+        render_pile(pile, out_dir / "confirmation-pile.png")
+    result["pictures"] = sorted(p.name for p in out_dir.glob("*.png"))
+    write_json_atomic(out_dir / RESULT, result)
     pd.DataFrame(campaign.log).to_csv(out_dir / "runs.csv", index=False)
     return result
 
