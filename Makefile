@@ -16,8 +16,9 @@ RUNS    ?=
 EXECUTOR ?=
 SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: setup liggghts demo test smoke lint format clean benchmark measure shapes \
-	calibrate-restitution calibrate-guide calibrate-friction calibrate-repose calibrate-all
+.PHONY: setup liggghts browser demo test smoke lint format clean benchmark measure shapes \
+	calibrate-restitution calibrate-guide calibrate-friction calibrate-repose calibrate-all \
+	report
 
 setup: liggghts $(STAMP)
 
@@ -30,6 +31,17 @@ liggghts:
 	  export DEBIAN_FRONTEND=noninteractive; \
 	  $(SUDO) apt-get install -y --no-install-recommends liggghts libegl-mesa0 \
 	    || { $(SUDO) apt-get update && $(SUDO) apt-get install -y --no-install-recommends liggghts libegl-mesa0; }; \
+	fi
+
+# Chromium from Debian's package, only when no chromium is on PATH (the report's browser test).
+browser:
+	@if command -v chromium >/dev/null 2>&1; then \
+	  echo "chromium: $$(command -v chromium)"; \
+	else \
+	  echo "installing Chromium (Debian package chromium)"; \
+	  export DEBIAN_FRONTEND=noninteractive; \
+	  $(SUDO) apt-get install -y --no-install-recommends chromium \
+	    || { $(SUDO) apt-get update && $(SUDO) apt-get install -y --no-install-recommends chromium; }; \
 	fi
 
 $(STAMP): pyproject.toml
@@ -45,7 +57,7 @@ CAMPAIGN_OPTS := $(if $(WORKERS),--workers $(WORKERS)) $(if $(RUNS),--runs $(RUN
 
 # The main job on the bundled dataset: every stage in the order of the workflow.
 demo: setup measure shapes calibrate-restitution calibrate-guide calibrate-friction \
-	calibrate-repose
+	calibrate-repose report
 	@echo "results: $(RESULTS)"
 
 # Batch stages (one run store: finished runs are reused by every stage and rerun). Stages
@@ -75,7 +87,11 @@ calibrate-repose: setup calibrate-restitution calibrate-guide calibrate-friction
 
 calibrate-all: calibrate-restitution calibrate-guide calibrate-friction calibrate-repose
 
-test: setup
+# One HTML file of every stage's results (images embedded): $(RESULTS)/report.html.
+report: setup
+	$(POTATODEM) report $(RESULTS)
+
+test: setup browser
 	$(BIN)/python -m pytest
 
 # Only the tests that run the real LIGGGHTS binary on small decks.

@@ -71,7 +71,12 @@ def test_the_doe_chain_finds_the_pair_that_gives_the_target(synthetic_campaign, 
     result = workflow.calibrate_repose(
         dutch15, get_preset("smoke"), None, tmp_path, results_dir=None, route="doe"
     )
-    assert result["runs"]["by_stage"] == {"screen": 12, "ascend": 5, "surface": 17, "confirm": 3}
+    assert result["runs"]["by_stage"] == {
+        "screen": 12,
+        "ascend": 5,
+        "surface": 17,
+        "confirm": workflow.CONFIRM_MIN,
+    }
     # X5 and X6 dominate the screen; the surface takes X2, X5, X6 with X2 held at 0.445
     assert set(result["screen"]["significant"][:2]) == {"X5", "X6"}
     assert result["ascend"]["factors"] == ["X2", "X5", "X6"]
@@ -107,7 +112,7 @@ def test_the_sequential_route_needs_fewer_runs_on_the_same_response(synthetic_ca
         load_dataset("dutch15"), get_preset("smoke"), None, tmp_path, route="sequential"
     )
     runs = result["runs"]["by_stage"]
-    assert runs["sequential"] <= workflow.SEQUENTIAL_MAX and runs["confirm"] == 3
+    assert runs["sequential"] <= workflow.SEQUENTIAL_MAX and runs["confirm"] == workflow.CONFIRM_MIN
     assert synthetic_angle(result["confirm"]["point"]) == pytest.approx(26.7, abs=0.5)
     assert result["sequential"]["equivalent_pairs"]
 

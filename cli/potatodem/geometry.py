@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import tempfile
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import meshio
@@ -178,3 +179,311 @@ def bottomless_cylinder(
             # anticlockwise seen from above: (a, c, b) winds with the normal toward the axis
             triangles += [(a, c, b), (a, d, c)]
     return meshio.Mesh(points, [("triangle", np.array(triangles))])
+
+
+# --------------------------------------------------------------------------- vibratory hopper
+HOPPER_PARTS = ("floor", "wall", "track", "chute")
+
+
+def merge_meshes(parts: dict[str, meshio.Mesh] | list[meshio.Mesh]) -> meshio.Mesh:
+    """One triangle mesh of several (points concatenated, no vertex merging)."""
+    meshes = list(parts.values()) if isinstance(parts, dict) else list(parts)
+    points, triangles, offset = [], [], 0
+    for mesh in meshes:
+        points.append(np.asarray(mesh.points, dtype=float))
+        triangles.append(np.asarray(mesh.cells_dict["triangle"]) + offset)
+        offset += len(mesh.points)
+    return meshio.Mesh(np.vstack(points), [("triangle", np.vstack(triangles))])
+
+
+def triangle_normals(mesh: meshio.Mesh) -> np.ndarray:
+    """Unit normals of the mesh's triangles, by their winding (right-hand rule)."""
+    p = np.asarray(mesh.points)[mesh.cells_dict["triangle"]]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    return n / np.linalg.norm(n, axis=1)[:, None]
+
+
+def boundary_edges(mesh: meshio.Mesh, decimals: int = 9) -> list[tuple[tuple, tuple]]:
+    """Edges used by one triangle only (an open rim), vertices compared by position."""
+    pts = np.round(np.asarray(mesh.points), decimals)
+    count: dict[tuple, int] = {}
+    for tri in mesh.cells_dict["triangle"]:
+        for a, b in ((0, 1), (1, 2), (2, 0)):
+            edge = tuple(sorted((tuple(pts[tri[a]]), tuple(pts[tri[b]]))))
+            count[edge] = count.get(edge, 0) + 1
+    return [edge for edge, n in count.items() if n == 1]
+
+
+def _quads(grid: np.ndarray, columns_closed: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Points and triangles of a structured (rows x columns x 3) grid of vertices, each
+    triangle wound so that its normal points up (+z)."""
+    rows, cols = grid.shape[:2]
+    points = grid.reshape(-1, 3)
+    n_cols = cols if columns_closed else cols - 1
+    triangles = []
+    for i in range(rows - 1):
+        for j in range(n_cols):
+            a, b = i * cols + j, i * cols + (j + 1) % cols
+            c, d = (i + 1) * cols + (j + 1) % cols, (i + 1) * cols + j
+            triangles += [(a, b, c), (a, c, d)]
+    triangles = np.array(triangles, dtype=int).reshape(-1, 3)
+    p = points[triangles]
+    up = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])[:, 2]
+    triangles[up < 0] = triangles[up < 0][:, ::-1]
+    return points, triangles
+
+
+@dataclass(frozen=True)
+class HopperShape:
+    """The vibratory hopper's bowl, derived from its design values (metres, degrees).
+
+    A vertical cylindrical wall of ``diameter_m`` and ``height_m`` on a conical bottom that
+    falls from the axis to the wall at ``bottom_inclination_deg``; a spiral track of
+    ``track_width_m`` on the wall rising ``track_pitch_m`` per turn (anticlockwise seen from
+    above, i.e. right-handed about +z) from the floor at azimuth 0 up to ``track_top_m``;
+    from its end a straight chute leaves the bowl tangentially, falling at
+    ``chute_slope_deg``, through a notch in the wall, until its inner edge is
+    ``chute_reach_m`` outside the wall, between two side rails of ``rail_height_m``. The
+    horizontal outlet plane lies under the chute's end, ``outlet_drop_m`` below it.
+    ``n_around`` faces per turn (wall, floor and track share the azimuths; the wall's
+    faces lie at its radius, the track's outer edge on them).
+    """
+
+    diameter_m: float
+    height_m: float
+    bottom_inclination_deg: float
+    track_pitch_m: float
+    track_width_m: float
+    track_top_m: float
+    chute_slope_deg: float = 10.0
+    chute_reach_m: float = 0.05
+    rail_height_m: float = 0.03
+    outlet_drop_m: float = 0.02
+    outlet_reach_m: float = 0.3
+    n_around: int = 36
+    max_aspect: float = 4.0
+
+    def __post_init__(self):
+        if min(self.diameter_m, self.height_m, self.track_pitch_m, self.track_width_m) <= 0:
+            raise ValueError("a hopper needs a positive diameter, height, pitch and track width")
+        if self.track_width_m >= self.radius_m * 0.8:
+            raise ValueError("the track is wider than 80 % of the bowl's radius")
+        if not 0 <= self.bottom_inclination_deg < 45:
+            raise ValueError("the bottom inclination must lie in [0, 45) degrees")
+        if not 0 <= self.chute_slope_deg < 60:
+            raise ValueError("the chute slope must lie in [0, 60) degrees")
+        if self.n_around < 8:
+            raise ValueError("a hopper needs at least 8 faces per turn")
+        if not self.track_pitch_m / self.n_around < self.track_top_m < self.height_m:
+            raise ValueError("the track's top must lie between one segment's rise and the rim")
+
+    @property
+    def radius_m(self) -> float:
+        return self.diameter_m / 2.0
+
+    @property
+    def step_rad(self) -> float:
+        return 2.0 * np.pi / self.n_around
+
+    @property
+    def segments(self) -> int:
+        """Track segments: the track's top rounded to the nearest whole segment."""
+        turns = self.track_top_m / self.track_pitch_m
+        return max(1, int(round(turns * self.n_around)))
+
+    @property
+    def end_rad(self) -> float:
+        """Azimuth of the track's end (the chute's start)."""
+        return self.segments * self.step_rad
+
+    @property
+    def top_m(self) -> float:
+        """Height of the track's end as built (``track_top_m`` to the nearest segment)."""
+        return self.track_pitch_m * self.segments / self.n_around
+
+    @property
+    def turns(self) -> float:
+        return self.segments / self.n_around
+
+    @property
+    def inner_radius_m(self) -> float:
+        """The track's inner edge (face centres), the radius of the track-free middle."""
+        return self.radius_m - self.track_width_m
+
+    @property
+    def apex_m(self) -> float:
+        """Height of the conical bottom on the axis (the wall's foot is at z = 0)."""
+        return self._vertex_radius(self.radius_m) * np.tan(np.radians(self.bottom_inclination_deg))
+
+    def _vertex_radius(self, face_radius: float) -> float:
+        return face_radius / np.cos(self.step_rad / 2.0)
+
+    def floor_height(self, r_m):
+        """Height of the conical bottom at distance ``r_m`` from the axis."""
+        rv = self._vertex_radius(self.radius_m)
+        return (rv - np.asarray(r_m)) * np.tan(np.radians(self.bottom_inclination_deg))
+
+    def track_height(self, azimuth_rad):
+        """Height of the track at an azimuth (radians from its start, unwrapped)."""
+        return self.track_pitch_m * np.asarray(azimuth_rad) / (2.0 * np.pi)
+
+    # the chute: a straight strip from the track's end edge, leaving tangentially
+    def _chute_frame(self):
+        e = self.end_rad
+        radial = np.array([np.cos(e), np.sin(e), 0.0])
+        along = np.array([-np.sin(e), np.cos(e), -np.tan(np.radians(self.chute_slope_deg))])
+        return radial, along
+
+    @property
+    def chute_length_m(self) -> float:
+        """Horizontal length of the chute: until its inner edge is ``chute_reach_m`` out."""
+        r_in = self._vertex_radius(self.inner_radius_m)
+        return float(np.sqrt((self.radius_m + self.chute_reach_m) ** 2 - r_in**2))
+
+    def chute_point(self, s_m: float, r_m: float) -> np.ndarray:
+        """The chute's surface ``s_m`` along it (horizontally) at lateral radius ``r_m``."""
+        radial, along = self._chute_frame()
+        return radial * r_m + np.array([0.0, 0.0, self.top_m]) + along * s_m
+
+    @property
+    def notch(self) -> tuple[float, float, float]:
+        """(start, end, wall top) of the wall's notch the chute passes: azimuths in
+        radians, the lowered wall's top in metres (just under the chute)."""
+        r_in = self._vertex_radius(self.inner_radius_m)
+        s_cross = float(np.sqrt(self.radius_m**2 - r_in**2)) if r_in < self.radius_m else 0.0
+        span = np.arctan2(s_cross, r_in)
+        top = self.top_m - s_cross * np.tan(np.radians(self.chute_slope_deg)) - 0.002
+        return self.end_rad, self.end_rad + span, top
+
+    def floor(self) -> meshio.Mesh:
+        """The conical bottom: a fan around the apex and rings out to the wall's foot,
+        normals up."""
+        rv = self._vertex_radius(self.radius_m)
+        width = 2.0 * rv * np.sin(self.step_rad / 2.0)
+        rings = max(1, int(np.ceil(rv / (self.max_aspect * width))))
+        angles = np.arange(self.n_around) * self.step_rad
+        radii = np.linspace(0.0, rv, rings + 1)[1:]
+        grid = np.array(
+            [[(r * np.cos(a), r * np.sin(a), self.floor_height(r)) for a in angles] for r in radii]
+        )
+        points, triangles = _quads(grid, columns_closed=True)
+        apex = len(points)
+        fan = [(apex, j, (j + 1) % self.n_around) for j in range(self.n_around)]
+        points = np.vstack([points, [(0.0, 0.0, self.apex_m)]])
+        return meshio.Mesh(points, [("triangle", np.vstack([fan, triangles]))])
+
+    def wall(self) -> meshio.Mesh:
+        """The vertical wall, normals toward the axis; over the notch only up to the
+        chute. Its faces lie at ``radius_m`` (the vertices just outside)."""
+        rv = self._vertex_radius(self.radius_m)
+        width = 2.0 * rv * np.sin(self.step_rad / 2.0)
+        start, end, notch_top = self.notch
+        points, triangles = [], []
+        for j in range(self.n_around):
+            a0, a1 = j * self.step_rad, (j + 1) * self.step_rad
+            # the notch's columns: from the track's end (a column boundary) over its span
+            offset = (a0 - start) % (2.0 * np.pi)
+            in_notch = offset < (end - start) - 1e-9 or offset > 2.0 * np.pi - 1e-9
+            top = notch_top if in_notch else self.height_m
+            rings = max(1, int(np.ceil(top / (self.max_aspect * width))))
+            for k in range(rings):
+                z0, z1 = top * k / rings, top * (k + 1) / rings
+                base = len(points)
+                points += [
+                    (rv * np.cos(a0), rv * np.sin(a0), z0),
+                    (rv * np.cos(a1), rv * np.sin(a1), z0),
+                    (rv * np.cos(a1), rv * np.sin(a1), z1),
+                    (rv * np.cos(a0), rv * np.sin(a0), z1),
+                ]
+                # anticlockwise from above: (0, 2, 1) winds with the normal toward the axis
+                triangles += [(base, base + 2, base + 1), (base, base + 3, base + 2)]
+        return meshio.Mesh(np.array(points), [("triangle", np.array(triangles))])
+
+    def track(self) -> meshio.Mesh:
+        """The spiral track: a strip from the wall to ``track_width_m`` inside it, one quad
+        per azimuth step, rising from the floor (at the wall's foot, a smooth entry) to
+        ``top_m``; normals up."""
+        rv = self._vertex_radius(self.radius_m)
+        r_in = self._vertex_radius(self.inner_radius_m)
+        angles = np.arange(self.segments + 1) * self.step_rad
+        z = self.track_height(angles)
+        grid = np.array(
+            [[(r * np.cos(a), r * np.sin(a), h) for a, h in zip(angles, z, strict=True)]
+             for r in (r_in, rv)]
+        )  # fmt: skip
+        points, triangles = _quads(grid)
+        return meshio.Mesh(points, [("triangle", triangles)])
+
+    def chute(self) -> meshio.Mesh:
+        """The outlet chute from the track's end edge outward, normals up, with a side rail
+        of ``rail_height_m`` along each edge (a U channel: clumps leave over its end only)."""
+        rv = self._vertex_radius(self.radius_m)
+        r_in = self._vertex_radius(self.inner_radius_m)
+        n = max(1, int(np.ceil(self.chute_length_m / (self.max_aspect * self.track_width_m))))
+        s = np.linspace(0.0, self.chute_length_m, n + 1)
+        grid = np.array([[self.chute_point(si, r) for si in s] for r in (r_in, rv)])
+        points, triangles = _quads(grid)
+        parts = [meshio.Mesh(points, [("triangle", triangles)])]
+        lift = np.array([0.0, 0.0, self.rail_height_m])
+        for edge, inward in ((grid[0], 1.0), (grid[1], -1.0)):
+            rail = np.array([edge, edge + lift])  # rows: foot, top; columns: along
+            pts = rail.reshape(-1, 3)
+            cols = len(edge)
+            tri = []
+            for j in range(cols - 1):
+                a, b, c, d = j, j + 1, cols + j + 1, cols + j
+                tri += [(a, b, c), (a, c, d)]
+            tri = np.array(tri)
+            radial, _ = self._chute_frame()
+            p = pts[tri]
+            normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+            flip = normal @ radial * inward < 0
+            tri[flip] = tri[flip][:, ::-1]
+            parts.append(meshio.Mesh(pts, [("triangle", tri)]))
+        return merge_meshes(parts)
+
+    def parts(self) -> dict[str, meshio.Mesh]:
+        """The bowl's four parts (``HOPPER_PARTS``), each its own mesh."""
+        return {name: getattr(self, name)() for name in HOPPER_PARTS}
+
+    def bowl(self) -> meshio.Mesh:
+        """Floor, wall, track and chute as one mesh (the one the vibration moves)."""
+        return merge_meshes(self.parts())
+
+    def outlet_rectangle(self, lateral_margin_m: float = 0.0) -> np.ndarray:
+        """Corners (4 x 2, anticlockwise from above) of the outlet plane's footprint: half a
+        track width wider than the chute on each side, from where it clears the wall by
+        10 mm to ``outlet_reach_m`` past the chute's end (a clump leaving fast flies)."""
+        radial, along = self._chute_frame()
+        along_h = along[:2] / np.linalg.norm(along[:2])
+        r_in = self._vertex_radius(self.inner_radius_m) - 0.5 * self.track_width_m
+        r_out = self._vertex_radius(self.radius_m) + 0.5 * self.track_width_m
+        r_in -= lateral_margin_m
+        r_out += lateral_margin_m
+        clear = self.radius_m + 0.01
+        s0 = float(np.sqrt(max(clear**2 - r_in**2, 0.0)))
+        s1 = self.chute_length_m + self.outlet_reach_m + lateral_margin_m
+        if s0 >= self.chute_length_m:
+            raise ValueError("the chute ends inside the outlet plane's clearance from the wall")
+        corners = [(r_in, s0), (r_in, s1), (r_out, s1), (r_out, s0)]
+        xy = np.array([radial[:2] * r + along_h * s for r, s in corners])
+        # anticlockwise seen from above
+        area = 0.5 * np.sum(xy[:, 0] * np.roll(xy[:, 1], -1) - np.roll(xy[:, 0], -1) * xy[:, 1])
+        return xy if area > 0 else xy[::-1]
+
+    @property
+    def chute_end_z_m(self) -> float:
+        return float(self.chute_point(self.chute_length_m, 0.0)[2])
+
+    def outlet(self, drop_m: float | None = None, lateral_margin_m: float = 0.0) -> meshio.Mesh:
+        """The horizontal outlet (counting) plane: two triangles, normal up, ``drop_m``
+        (default ``outlet_drop_m``) below the chute's end."""
+        xy = self.outlet_rectangle(lateral_margin_m)
+        z = self.chute_end_z_m - (self.outlet_drop_m if drop_m is None else drop_m)
+        points = np.column_stack([xy, np.full(4, z)])
+        return meshio.Mesh(points, [("triangle", np.array([[0, 1, 2], [0, 2, 3]]))])
+
+
+def hopper_bowl(**design) -> meshio.Mesh:
+    """The vibratory hopper's bowl as one mesh (see :class:`HopperShape` for the values)."""
+    return HopperShape(**design).bowl()

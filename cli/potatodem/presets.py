@@ -29,6 +29,21 @@ class Preset:
     repose_symmetry: int = 1
     # repose test: spheres per clump (a bulk test multiplies every sphere by the clump count)
     repose_clump_spheres: int = 26
+    # vibratory hopper: bowl diameter and height as a fraction of the study's (500 x 240 mm);
+    # the track's pitch and width and the tubers keep their size
+    hopper_scale: float = 1.0
+    # vibratory hopper: spheres per clump, faces of the bowl's mesh per turn
+    hopper_clump_spheres: int = 26
+    hopper_faces_per_turn: int = 36
+    # vibratory hopper: tubers loaded for the discharge-time and the mass-flow test (the
+    # study: 60 and 120; equal counts let both observables come from the same runs), the
+    # longest vibration simulated (the study: 60 s), replicate runs per voltage (the study
+    # repeats each test 5 times) and the voltages simulated (empty: the dataset's protocol)
+    hopper_discharge_tubers: int = 60
+    hopper_flow_tubers: int = 120
+    hopper_simulated_s: float = 60.0
+    hopper_replicates: int = 5
+    hopper_voltages: tuple[float, ...] = ()
 
 
 PRESETS = {
@@ -44,6 +59,14 @@ PRESETS = {
         repose_scale=0.7,
         repose_symmetry=4,
         repose_clump_spheres=6,
+        hopper_scale=0.6,
+        hopper_clump_spheres=6,
+        hopper_faces_per_turn=24,
+        hopper_discharge_tubers=4,
+        hopper_flow_tubers=4,
+        hopper_simulated_s=4.0,
+        hopper_replicates=1,
+        hopper_voltages=(110.0, 170.0),
     ),
     "quick": Preset(
         name="quick",
@@ -57,6 +80,13 @@ PRESETS = {
         repose_scale=1.0,
         repose_symmetry=4,
         repose_clump_spheres=10,
+        hopper_scale=1.0,
+        hopper_clump_spheres=10,
+        hopper_faces_per_turn=36,
+        hopper_discharge_tubers=20,
+        hopper_flow_tubers=20,
+        hopper_simulated_s=30.0,
+        hopper_replicates=2,
     ),
     "paper": Preset(
         name="paper",
@@ -70,6 +100,13 @@ PRESETS = {
         repose_scale=1.0,
         repose_symmetry=1,
         repose_clump_spheres=26,
+        hopper_scale=1.0,
+        hopper_clump_spheres=26,
+        hopper_faces_per_turn=36,
+        hopper_discharge_tubers=60,
+        hopper_flow_tubers=120,
+        hopper_simulated_s=60.0,
+        hopper_replicates=5,
     ),
 }
 

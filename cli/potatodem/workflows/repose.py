@@ -67,6 +67,7 @@ SURFACE = ("X2", "X5", "X6")  # the study's Box-Behnken factors
 ASCENT_STEPS = 4  # path steps after the centre
 ASCENT_STEP_FRACTION = 0.25  # of each factor's range per step
 CONFIRM_SEED = 1000  # confirmation replicates take seeds from here
+CONFIRM_MIN = 5  # confirmation piles at least (the study: 3; a pile scatters by ~2°)
 SEQUENTIAL_SEED = 2000
 SEQUENTIAL_START = 4  # initial runs of the sequential route (corners of a Latin square)
 SEQUENTIAL_MAX = 16
@@ -485,7 +486,7 @@ def calibrate_repose(
     base_held = {**base, **held}
     rig = ReposeRig.from_dataset(dataset, preset, base_held)
     campaign = ReposeCampaign(store, rig, workers, report)
-    n_confirm = int(confirm or max(3, preset.replicates))
+    n_confirm = int(confirm or max(CONFIRM_MIN, preset.replicates))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     result: dict = {
@@ -578,6 +579,7 @@ def calibrate_repose(
         if model is not None
         else "the range of each factor along the model's target level (the equivalent pairs)"
     )
+    result["identified"] = _identified(result)
     result["equivalence"] = (
         "the angle of repose alone does not separate static from rolling friction: every pair "
         "on the target level (equivalent_pairs) gives the same angle; a second bulk "
@@ -609,6 +611,46 @@ def repose_cell_mm() -> float:
     from potatodem.experiments.repose_angle import CELL_M
 
     return CELL_M * 1000
+
+
+def _identified(result: dict) -> dict:
+    """Whether the runs pin the calibrated pair down: the surface model's F test, the
+    confirmation's interval, and the spread of the equivalent pairs, in words."""
+    notes, ok = [], True
+    surface = result.get("surface")
+    if surface:
+        model = next(r for r in surface["anova"] if r["index"] == "Model")
+        if not model["p"] < 0.05:
+            ok = False
+            notes.append(
+                f"the fitted surface is not significant (model p = {model['p']:.3g}): over its "
+                "box the angle hardly changes with X2, X5 and X6 against the pile-to-pile "
+                f"scatter (pure-error sd {_pure_error_sd(surface):.2f}°)"
+            )
+    conf = result["confirm"]
+    if conf.get("target_inside_interval") is False:
+        ok = False
+        notes.append("the confirmation piles' 95 % interval excludes the target")
+    elif not conf["within_study_error"]:
+        notes.append(
+            f"the confirmation mean misses the target by {conf['relative_error_percent']:.1f} %, "
+            "within the piles' own 95 % interval"
+        )
+    for name in CALIBRATED:
+        interval = result["calibrated"][name]["interval"]
+        low, high = result["factors"][name]["range"]
+        if interval and interval[1] - interval[0] > 0.4 * (high - low):
+            ok = False
+            notes.append(
+                f"{name} is loosely determined: [{interval[0]:.3g}, {interval[1]:.3g}] spans "
+                f"{(interval[1] - interval[0]) / (high - low):.0%} of its range"
+            )
+    return {"identified": ok, "notes": notes}
+
+
+def _pure_error_sd(surface: dict) -> float:
+    row = next((r for r in surface["anova"] if r["index"] == "Pure Error"), None)
+    return float(np.sqrt(row["mean_square"])) if row else float("nan")
 
 
 def _runs(campaign: ReposeCampaign) -> dict:
@@ -711,6 +753,8 @@ def summary(result: dict) -> str:
         f"(study {STUDY_VALUES['error_percent']} %)"
     )
     lines.append(f"  DEM runs: {result['runs']['total']} ({result['runs']['by_stage']})")
+    for note in result.get("identified", {}).get("notes", []):
+        lines.append("  note: " + note)
     lines.append("  " + result["equivalence"])
     return "\n".join(lines)
 
