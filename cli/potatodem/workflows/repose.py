@@ -375,6 +375,21 @@ def _gp(X: np.ndarray, y: np.ndarray):
         return gp.fit(X, y)
 
 
+BATCH_SPACING = 0.15  # of the unit square, between the runs of one batch
+
+
+def _spread_best(grid: np.ndarray, score: np.ndarray, k: int) -> np.ndarray:
+    """The ``k`` best-scoring grid points, each at least ``BATCH_SPACING`` from the others."""
+    chosen: list[np.ndarray] = []
+    for index in np.argsort(score)[::-1]:
+        point = grid[index]
+        if all(np.linalg.norm(point - c) >= BATCH_SPACING for c in chosen):
+            chosen.append(point)
+        if len(chosen) == k:
+            break
+    return np.array(chosen)
+
+
 def sequential_stage(
     campaign: ReposeCampaign,
     ranges,
@@ -382,6 +397,7 @@ def sequential_stage(
     target: float,
     tolerance_deg: float = SEQUENTIAL_TOLERANCE_DEG,
     max_runs: int = SEQUENTIAL_MAX,
+    batch_size: int = 1,
 ) -> dict:
     """GP-guided runs over (X5, X6) until the model's target point is stable.
 
@@ -390,6 +406,8 @@ def sequential_stage(
     the straddle score 1.96·sd − |mean − target| is largest (the model least sure which side
     of the target it is). It stops when the proposal's predicted angle and its latent sd are
     both within ``tolerance_deg`` of the target over two consecutive fits, or at ``max_runs``.
+    ``batch_size`` runs go out per step (one per worker): the best-scoring points at least
+    ``BATCH_SPACING`` apart in the unit square.
     """
     names = list(CALIBRATED)
     lo = np.array([ranges[n][0] for n in names])
@@ -430,10 +448,11 @@ def sequential_stage(
         if stable >= 2 or len(y) >= max_runs:
             break
         score = 1.96 * latent - np.abs(mean - target)
-        nxt = grid[int(np.argmax(score))]
-        X = np.vstack([X, nxt])
-        seeds.append(SEQUENTIAL_SEED + len(seeds))
-        y = np.append(y, campaign.angles([natural(nxt)], [seeds[-1]], "sequential"))
+        batch = _spread_best(grid, score, min(batch_size, max_runs - len(y)))
+        new_seeds = [SEQUENTIAL_SEED + len(seeds) + k for k in range(len(batch))]
+        X = np.vstack([X, batch])
+        seeds.extend(new_seeds)
+        y = np.append(y, campaign.angles([natural(u) for u in batch], new_seeds, "sequential"))
     level = [natural(grid[k]) for k in np.where(np.abs(mean - target) <= tolerance_deg)[0]]
     return {
         "point": natural(proposal),
@@ -553,7 +572,7 @@ def calibrate_repose(
         if last == 3:
             return finish("optimize")
     else:
-        seq = sequential_stage(campaign, ranges, base_held, target)
+        seq = sequential_stage(campaign, ranges, base_held, target, batch_size=max(1, workers))
         point = seq["point"]
         model = None
         result["sequential"] = {k: v for k, v in seq.items() if k != "to_unit"}
