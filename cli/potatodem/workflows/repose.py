@@ -64,6 +64,9 @@ HELD = "X2"  # held at the measured value in the optimisation, as the study does
 STUDY_VALUES = {"X5": 0.453, "X6": 0.024, "angle_deg": 26.4, "error_percent": 1.27}
 SURFACE_FACTORS = 3
 SURFACE = ("X2", "X5", "X6")  # the study's Box-Behnken factors
+# the direction in which a factor raises the angle of repose, for the ascent when the
+# screen cannot tell (an assumption: friction steepens a pile, restitution flattens it)
+PHYSICAL_SIGN = {"X1": -1, "X2": 1, "X3": 1, "X4": -1, "X5": 1, "X6": 1}
 ASCENT_STEPS = 4  # path steps after the centre
 ASCENT_STEP_FRACTION = 0.25  # of each factor's range per step
 CONFIRM_SEED = 1000  # confirmation replicates take seeds from here
@@ -233,16 +236,32 @@ def ascent_stage(
 
     The surface takes the study's three factors whatever the screen ranks first, since X5
     and X6 are what this calibration writes and X2 is held in the optimisation; the result
-    says whether the screen's three largest effects are the same three.
+    says whether the screen's three largest effects are the same three. X2 is measured
+    (the tilting plane), so the path keeps it at the centre of its range, where the
+    surface's box then contains the held value. A factor moves along its screening
+    effect's sign when that effect is significant (p < 0.05), else along its physical
+    sign (``PHYSICAL_SIGN``: friction steepens a pile, restitution flattens it), since an
+    insignificant effect's sign is the pile-to-pile scatter's.
     """
-    effects = screening.effects["effect"]
+    table = screening.effects
+    effects = table["effect"]
     largest = list(effects.abs().sort_values(ascending=False).index[:SURFACE_FACTORS])
     chosen = list(SURFACE)
     centre = {n: 0.5 * (ranges[n][0] + ranges[n][1]) for n in chosen}
     step = {n: ASCENT_STEP_FRACTION * (ranges[n][1] - ranges[n][0]) for n in chosen}
+    path_step = {n: 0.0 if n == HELD else step[n] for n in chosen}
+    direction, signs_from = {}, {}
+    for n in chosen:
+        if bool(table.loc[n, "significant_05"]):
+            direction[n], signs_from[n] = float(effects[n]), "screen (significant)"
+        else:
+            direction[n], signs_from[n] = (
+                float(PHYSICAL_SIGN[n]),
+                "physical sign (screen not significant)",
+            )
     centre_response = float(screening.mean)
     path = doe.steepest_ascent(
-        effects.to_dict(), chosen, centre, step, target, centre_response, ASCENT_STEPS
+        direction, chosen, centre, path_step, target, centre_response, ASCENT_STEPS
     )
     fixed = {n: v for n, v in base.items() if n not in chosen}
     points = _design_points(path, chosen, fixed)
@@ -266,6 +285,7 @@ def ascent_stage(
         "centre_step": int(k),
         "centre": chosen_point,
         "step": step,
+        "direction_from": signs_from,
         "note": note,
     }
 
@@ -526,6 +546,8 @@ def calibrate_repose(
                     "tests.repose.factor_ranges", "factor ranges not measured"
                 )
             ),
+            "the ascent follows a surface factor's physical sign (friction steepens a pile) "
+            "where the screen's effect is not significant",
             "the angle is read from the simulated pile's height map (cells of "
             f"{repose_cell_mm():g} mm), flank between 20 % and 80 % of its height",
         ],
@@ -716,6 +738,7 @@ def _ascent_dict(asc) -> dict:
         "factors": asc["factors"],
         "largest_effects": asc["largest_effects"],
         "screen_agrees": asc["screen_agrees"],
+        "direction_from": asc["direction_from"],
         "significant": asc["significant"],
         "path": asc["path"].reset_index().to_dict(orient="records"),
         "centre_step": asc["centre_step"],
