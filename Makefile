@@ -18,7 +18,7 @@ SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: setup liggghts browser demo test smoke lint format clean benchmark measure shapes \
 	calibrate-restitution calibrate-guide calibrate-friction calibrate-repose calibrate-all \
-	report
+	report validate-hopper
 
 setup: liggghts $(STAMP)
 
@@ -87,6 +87,11 @@ calibrate-repose: setup calibrate-restitution calibrate-guide calibrate-friction
 
 calibrate-all: calibrate-restitution calibrate-guide calibrate-friction calibrate-repose
 
+# Validation on the vibratory hopper: discharge time and mass flow per voltage (a resumable
+# sweep; PRESET=quick runs a shortened protocol and says how).
+validate-hopper: setup
+	$(POTATODEM) validate hopper $(STAGE_OPTS) $(CAMPAIGN_OPTS)
+
 # One HTML file of every stage's results (images embedded): $(RESULTS)/report.html.
 report: setup
 	$(POTATODEM) report $(RESULTS)
@@ -112,6 +117,8 @@ benchmark: setup
 	$(BIN)/python benchmarks/friction.py
 	$(BIN)/python benchmarks/shapes.py
 	$(BIN)/python benchmarks/executor.py
+	$(BIN)/python benchmarks/repose.py --presets smoke quick --extrapolate paper
+	$(BIN)/python benchmarks/hopper.py
 
 clean:
 	rm -rf $(OUT) .pytest_cache .ruff_cache build dist

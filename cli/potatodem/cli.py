@@ -552,7 +552,11 @@ def runs_clean(runs, everything, older_than_days, yes):
 from potatodem import cli_repose  # noqa: E402  (registers repose, doe stages, calibrate repose)
 
 cli_repose.register()
+from potatodem import cli_hopper  # noqa: E402
+
+cli_hopper.register()
 from potatodem import cli_report  # noqa: E402
+
 cli_report.register()
 
 if __name__ == "__main__":  # pragma: no cover

@@ -244,7 +244,8 @@ class HopperShape:
     from its end a straight chute leaves the bowl tangentially, falling at
     ``chute_slope_deg``, through a notch in the wall, until its inner edge is
     ``chute_reach_m`` outside the wall, between two side rails of ``rail_height_m``. The
-    horizontal outlet plane lies under the chute's end, ``outlet_drop_m`` below it.
+    outlet (counting) surface is a vertical cylinder ``outlet_clearance_m`` outside the
+    wall: a clump has left the bowl once it is wholly outside it.
     ``n_around`` faces per turn (wall, floor and track share the azimuths; the wall's
     faces lie at its radius, the track's outer edge on them).
     """
@@ -255,11 +256,10 @@ class HopperShape:
     track_pitch_m: float
     track_width_m: float
     track_top_m: float
-    chute_slope_deg: float = 10.0
+    chute_slope_deg: float = 5.0
     chute_reach_m: float = 0.05
     rail_height_m: float = 0.03
-    outlet_drop_m: float = 0.02
-    outlet_reach_m: float = 0.3
+    outlet_clearance_m: float = 0.01
     n_around: int = 36
     max_aspect: float = 4.0
 
@@ -272,6 +272,8 @@ class HopperShape:
             raise ValueError("the bottom inclination must lie in [0, 45) degrees")
         if not 0 <= self.chute_slope_deg < 60:
             raise ValueError("the chute slope must lie in [0, 60) degrees")
+        if not 0 < self.outlet_clearance_m < self.chute_reach_m:
+            raise ValueError("the outlet surface must lie between the wall and the chute's end")
         if self.n_around < 8:
             raise ValueError("a hopper needs at least 8 faces per turn")
         if not self.track_pitch_m / self.n_around < self.track_top_m < self.height_m:
@@ -378,16 +380,19 @@ class HopperShape:
         rv = self._vertex_radius(self.radius_m)
         width = 2.0 * rv * np.sin(self.step_rad / 2.0)
         start, end, notch_top = self.notch
+        # one set of ring levels for every column, so that neighbouring columns share
+        # their vertical edges (a notch column stops at the notch's top)
+        rings = max(1, int(np.ceil(self.height_m / (self.max_aspect * width))))
+        levels = np.linspace(0.0, self.height_m, rings + 1)
+        notch_levels = np.append(levels[levels < notch_top - 1e-9], notch_top)
         points, triangles = [], []
         for j in range(self.n_around):
             a0, a1 = j * self.step_rad, (j + 1) * self.step_rad
             # the notch's columns: from the track's end (a column boundary) over its span
             offset = (a0 - start) % (2.0 * np.pi)
             in_notch = offset < (end - start) - 1e-9 or offset > 2.0 * np.pi - 1e-9
-            top = notch_top if in_notch else self.height_m
-            rings = max(1, int(np.ceil(top / (self.max_aspect * width))))
-            for k in range(rings):
-                z0, z1 = top * k / rings, top * (k + 1) / rings
+            column = notch_levels if in_notch else levels
+            for z0, z1 in zip(column[:-1], column[1:], strict=True):
                 base = len(points)
                 points += [
                     (rv * np.cos(a0), rv * np.sin(a0), z0),
@@ -408,9 +413,11 @@ class HopperShape:
         angles = np.arange(self.segments + 1) * self.step_rad
         z = self.track_height(angles)
         grid = np.array(
-            [[(r * np.cos(a), r * np.sin(a), h) for a, h in zip(angles, z, strict=True)]
-             for r in (r_in, rv)]
-        )  # fmt: skip
+            [
+                [(r * np.cos(a), r * np.sin(a), h) for a, h in zip(angles, z, strict=True)]
+                for r in (r_in, rv)
+            ]
+        )
         points, triangles = _quads(grid)
         return meshio.Mesh(points, [("triangle", triangles)])
 
@@ -450,38 +457,44 @@ class HopperShape:
         """Floor, wall, track and chute as one mesh (the one the vibration moves)."""
         return merge_meshes(self.parts())
 
-    def outlet_rectangle(self, lateral_margin_m: float = 0.0) -> np.ndarray:
-        """Corners (4 x 2, anticlockwise from above) of the outlet plane's footprint: half a
-        track width wider than the chute on each side, from where it clears the wall by
-        10 mm to ``outlet_reach_m`` past the chute's end (a clump leaving fast flies)."""
-        radial, along = self._chute_frame()
-        along_h = along[:2] / np.linalg.norm(along[:2])
-        r_in = self._vertex_radius(self.inner_radius_m) - 0.5 * self.track_width_m
-        r_out = self._vertex_radius(self.radius_m) + 0.5 * self.track_width_m
-        r_in -= lateral_margin_m
-        r_out += lateral_margin_m
-        clear = self.radius_m + 0.01
-        s0 = float(np.sqrt(max(clear**2 - r_in**2, 0.0)))
-        s1 = self.chute_length_m + self.outlet_reach_m + lateral_margin_m
-        if s0 >= self.chute_length_m:
-            raise ValueError("the chute ends inside the outlet plane's clearance from the wall")
-        corners = [(r_in, s0), (r_in, s1), (r_out, s1), (r_out, s0)]
-        xy = np.array([radial[:2] * r + along_h * s for r, s in corners])
-        # anticlockwise seen from above
-        area = 0.5 * np.sum(xy[:, 0] * np.roll(xy[:, 1], -1) - np.roll(xy[:, 0], -1) * xy[:, 1])
-        return xy if area > 0 else xy[::-1]
-
     @property
-    def chute_end_z_m(self) -> float:
-        return float(self.chute_point(self.chute_length_m, 0.0)[2])
+    def outlet_radius_m(self) -> float:
+        """Radius of the outlet surface: ``outlet_clearance_m`` outside the wall's faces."""
+        return self.radius_m + self.outlet_clearance_m
 
-    def outlet(self, drop_m: float | None = None, lateral_margin_m: float = 0.0) -> meshio.Mesh:
-        """The horizontal outlet (counting) plane: two triangles, normal up, ``drop_m``
-        (default ``outlet_drop_m``) below the chute's end."""
-        xy = self.outlet_rectangle(lateral_margin_m)
-        z = self.chute_end_z_m - (self.outlet_drop_m if drop_m is None else drop_m)
-        points = np.column_stack([xy, np.full(4, z)])
-        return meshio.Mesh(points, [("triangle", np.array([[0, 1, 2], [0, 2, 3]]))])
+    def outlet(self, z_low_m: float, z_high_m: float) -> meshio.Mesh:
+        """The outlet (counting) surface: a vertical cylinder ``outlet_clearance_m`` outside
+        the wall from ``z_low_m`` to ``z_high_m``, one ring of quads, normals outward. The
+        chute passes through it; a clump has left the bowl once it is wholly outside."""
+        if not z_low_m < z_high_m:
+            raise ValueError("the outlet surface needs z_low_m < z_high_m")
+        n = self.n_around
+        rv = self._vertex_radius(self.outlet_radius_m)
+        angles = np.arange(n) * self.step_rad
+        ring = np.array([(rv * np.cos(a), rv * np.sin(a)) for a in angles])
+        points = np.vstack([np.column_stack([ring, np.full(n, z)]) for z in (z_low_m, z_high_m)])
+        triangles = []
+        for j in range(n):
+            a, b = j, (j + 1) % n
+            # anticlockwise from above: (a, b, b + n) winds with the normal away from the axis
+            triangles += [(a, b, b + n), (a, b + n, a + n)]
+        return meshio.Mesh(points, [("triangle", np.array(triangles))])
+
+    def outlet_sector(self) -> tuple[float, float]:
+        """Azimuths (radians, unwrapped from the track's end) where the chute crosses the
+        outlet surface: a clump crossing there left by the chute, elsewhere over the rim."""
+        r = self.outlet_radius_m
+        lo = hi = None
+        for lateral in (
+            self._vertex_radius(self.inner_radius_m),
+            self._vertex_radius(self.radius_m),
+        ):
+            s = float(np.sqrt(max(r**2 - lateral**2, 0.0)))
+            azimuth = self.end_rad + float(np.arctan2(s, lateral))
+            lo = azimuth if lo is None else min(lo, azimuth)
+            hi = azimuth if hi is None else max(hi, azimuth)
+        pad = np.arctan2(self.track_width_m, r)  # a clump's size either side
+        return lo - pad, hi + pad
 
 
 def hopper_bowl(**design) -> meshio.Mesh:

@@ -112,16 +112,22 @@ def render_clumps(
             plotter.enable_parallel_projection()
             plotter.reset_camera()
             plotter.camera.zoom(1.15)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        # a fresh name in the same folder (not mkstemp, whose file would stay private)
-        tmp = path.parent / f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex}.png"
-        try:
-            plotter.screenshot(str(tmp))
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        screenshot(plotter, path)
     finally:
         plotter.close()
+    return path
+
+
+def screenshot(plotter, path: Path) -> Path:
+    """The plotter's picture written atomically to ``path`` (a fresh name in the same
+    folder, then renamed; not mkstemp, whose file would stay private)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.parent / f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex}.png"
+    try:
+        plotter.screenshot(str(tmp))
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
     return path

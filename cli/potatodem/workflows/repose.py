@@ -153,6 +153,23 @@ def base_values(dataset, results_dir: Path | None) -> tuple[dict[str, float], di
     return values, sources
 
 
+def calibrated_values(dataset, results_dir: Path | None) -> tuple[dict[str, float], dict]:
+    """The calibrated contact set for a validation: the repose calibration's confirmed
+    point (all six factors) when ``results_dir`` has one, else :func:`base_values`; and
+    where each value came from."""
+    base, sources = base_values(dataset, results_dir)
+    for folder in ("repose-doe", "repose-sequential"):
+        path = Path(results_dir) / folder / RESULT if results_dir else None
+        if path and path.exists():
+            try:
+                point = json.loads(path.read_text())["confirm"]["point"]
+                values = {n: float(point[n]) for n in FACTORS}
+            except (ValueError, KeyError, TypeError):
+                raise PotatodemError(f"{path}: no confirmed point in this result") from None
+            return values, {n: f"calibrated, {path}" for n in FACTORS}
+    return base, sources
+
+
 def repose_mix(dataset, preset: Preset) -> ClumpMix:
     """The dataset's clump mix at the preset's bulk resolution (``repose_clump_spheres``)."""
     from dataclasses import replace

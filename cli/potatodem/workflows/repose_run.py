@@ -187,15 +187,9 @@ def render_pile(obs: dict, path: Path) -> Path:
         )  # fmt: skip
         plotter.camera_position = "iso"
         plotter.reset_camera()
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.parent / f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex}.png"
-        try:
-            plotter.screenshot(str(tmp))
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        from potatodem.shapes.render import screenshot
+
+        screenshot(plotter, path)
     finally:
         plotter.close()
     return path
