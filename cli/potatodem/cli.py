@@ -558,6 +558,9 @@ cli_hopper.register()
 from potatodem import cli_report  # noqa: E402
 
 cli_report.register()
+from potatodem import cli_diagnose  # noqa: E402
+
+cli_diagnose.register()
 
 if __name__ == "__main__":  # pragma: no cover
     main()
