@@ -6,6 +6,31 @@ import shutil
 from pathlib import Path
 
 FIXTURE = Path(__file__).resolve().parent / "fixtures" / "report"
+# the report's parts, and its stage sections (their id), in the order of the workflow
+PARTS = [
+    "1. Dataset",
+    "2. Particle models",
+    "3. Calibrations",
+    "4. Validation on the vibratory hopper",
+    "5. Diagnosis",
+    "6. Material card and provenance",
+]
+SECTIONS = [
+    "dataset",
+    "intrinsic",
+    "assumptions",
+    "shapes",
+    "restitution-tuber-steel",
+    "restitution-tuber-tuber",
+    "friction-sliding",
+    "friction-rolling",
+    "repose-doe",
+    "validate-hopper",
+    "diagnose",
+    "material-card",
+    "calibrated-values",
+    "provenance",
+]
 
 
 def calibration_dir(root: Path, name: str = "dutch15", drop: tuple[str, ...] = ()) -> Path:

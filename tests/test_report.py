@@ -14,33 +14,8 @@ import pytest
 from potatodem import __version__
 from potatodem import report as report_module
 from potatodem.report import ReportError, write_report
-from report_fixture import calibration_dir, pngs
+from report_fixture import PARTS, SECTIONS, calibration_dir, pngs
 
-PARTS = [
-    "1. Dataset",
-    "2. Particle models",
-    "3. Calibrations",
-    "4. Validation on the vibratory hopper",
-    "5. Diagnosis",
-    "6. Material card and provenance",
-]
-# stage sections (their id) in the order of the workflow
-SECTIONS = [
-    "dataset",
-    "intrinsic",
-    "assumptions",
-    "shapes",
-    "restitution-tuber-steel",
-    "restitution-tuber-tuber",
-    "friction-sliding",
-    "friction-rolling",
-    "repose-doe",
-    "validate-hopper",
-    "diagnose",
-    "material-card",
-    "calibrated-values",
-    "provenance",
-]
 STAGE_SECTION = re.compile(
     r'<section class="stage[^"]*" id="(?P<id>[^"]+)">(?P<body>.*?)</section>', re.S
 )

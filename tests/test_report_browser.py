@@ -15,35 +15,11 @@ from pathlib import Path
 
 import pytest
 from potatodem.report import write_report
-from report_fixture import calibration_dir, pngs
+from report_fixture import PARTS, SECTIONS, calibration_dir, pngs
 
 pytestmark = pytest.mark.browser
 
 REPO = Path(__file__).resolve().parents[1]
-PARTS = [
-    "1. Dataset",
-    "2. Particle models",
-    "3. Calibrations",
-    "4. Validation on the vibratory hopper",
-    "5. Diagnosis",
-    "6. Material card and provenance",
-]
-STAGES = [
-    "dataset",
-    "intrinsic",
-    "assumptions",
-    "shapes",
-    "restitution-tuber-steel",
-    "restitution-tuber-tuber",
-    "friction-sliding",
-    "friction-rolling",
-    "repose-doe",
-    "validate-hopper",
-    "diagnose",
-    "material-card",
-    "calibrated-values",
-    "provenance",
-]
 WIDTH, HEIGHT = 1280, 4000
 
 
@@ -139,7 +115,7 @@ def test_the_report_opens_offline_in_chromium(tmp_path):
     page = Page()
     page.feed(headless(exe, tmp_path, url, "--dump-dom").stdout)
     assert [h.strip() for h in page.h2] == PARTS
-    assert page.ids == STAGES
+    assert page.ids == SECTIONS
     assert page.scripts == 0
     assert len(page.images) == len(pngs(folder)) == 8
     for img in page.images:
