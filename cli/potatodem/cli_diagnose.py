@@ -1,12 +1,28 @@
-"""``potatodem diagnose``: which omitted effects could explain what the calibration misses.
+"""``potatodem diagnose`` and ``potatodem synth``.
 
-Registered by :mod:`potatodem.cli`. This version lists the catalogue of candidate effects
-(``--list-effects``); the diagnosis runs on a dataset are not available yet.
+``diagnose DATASET`` locates where the drop recordings and the calibrated model disagree,
+tests the catalogue's candidate effects in LIGGGHTS refits, and writes ``diagnosis.json``,
+``diagnosis.txt`` and ``residuals.png``. ``synth CASE`` writes a synthetic dataset with one
+concealed effect (answer key beside it). Registered by :mod:`potatodem.cli`.
 """
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import click
+
+from potatodem.cli import (
+    _campaign_options,
+    _preset_option,
+    _quiet,
+    _results_dir,
+    _runs_dir,
+    _stderr,
+)
+
+DIAGNOSIS_DIR = "diagnosis"
 
 
 @click.command("diagnose")
@@ -17,29 +33,116 @@ import click
     help="Print the catalogue of candidate omitted effects: id, the LIGGGHTS switch that adds "
     "each, its parameters with ranges, its residual signature.",
 )
-def diagnose_command(dataset, list_effects):
-    """Diagnose a calibrated DATASET: which omitted effects could explain its residuals.
-
-    This version prints the catalogue of candidate effects (--list-effects); the diagnosis
-    runs on a dataset are not available yet."""
-    from potatodem.diagnosis.catalogue import CATALOGUE, catalogue_text
-    from potatodem.errors import PotatodemError
+@_preset_option
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Results folder [default: potatodem-results/<dataset>]; the diagnosis goes to "
+    "its diagnosis/ folder.",
+)
+@click.option(
+    "--bootstrap",
+    type=click.IntRange(19, 10000),
+    default=499,
+    show_default=True,
+    help="Parametric-bootstrap replicates per residual-view test.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Bootstrap seed.")
+@_campaign_options
+@click.option("--json", "as_json", is_flag=True, help="Print diagnosis.json on stdout.")
+def diagnose_command(
+    dataset, list_effects, preset, out, bootstrap, seed, runs, workers, as_json, quiet
+):
+    """Diagnose DATASET (a bundled name or a folder): where the drop recordings and the
+    calibrated model disagree, which omitted effect explains it, and the fit with it."""
+    from potatodem.campaign import RunStore
+    from potatodem.datasets import load_dataset
+    from potatodem.diagnosis.catalogue import catalogue_text
+    from potatodem.diagnosis.diagnose import diagnose_dataset
+    from potatodem.presets import get_preset
 
     if list_effects:
         click.echo(catalogue_text(), nl=False)
         return
     if dataset is None:
         raise click.UsageError("give a DATASET, or --list-effects for the catalogue")
-    raise PotatodemError(
-        f"diagnose: the diagnosis runs are not available in this version; "
-        f"'potatodem diagnose --list-effects' lists the catalogue of {len(CATALOGUE)} "
-        "candidate effects"
+    data = load_dataset(dataset)
+    folder = (out if out is not None else _results_dir(None, data.name)) / DIAGNOSIS_DIR
+    result = diagnose_dataset(
+        data,
+        get_preset(preset),
+        RunStore(_runs_dir(runs)),
+        folder,
+        workers=workers,
+        bootstrap=bootstrap,
+        seed=seed,
+        report=_quiet if quiet else _stderr,
     )
+    if as_json:
+        click.echo(json.dumps(result, indent=2, sort_keys=True))
+        return
+    click.echo(f"verdict: {result['verdict']}")
+    if result["accepted"]:
+        click.echo(f"accepted: {', '.join(result['accepted'])}")
+    click.echo(result["statement"])
+    click.echo(str(folder / "diagnosis.json"))
+
+
+@click.command("synth")
+@click.argument("case", required=False)
+@click.option("--list", "list_cases", is_flag=True, help="List the synthetic cases.")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Folder for the case [default: potatodem-results/synth/<case>-<seed>]: the dataset "
+    "goes to its dataset/ folder, the answer key to answer.json.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Noise and specimen seed.")
+@click.option(
+    "--dataset",
+    "source",
+    default="dutch15",
+    show_default=True,
+    help="Dataset the synthetic one is made from (material card, specimen).",
+)
+@_preset_option
+@_campaign_options
+def synth_command(case, list_cases, out, seed, source, preset, runs, workers, quiet):
+    """Write a synthetic drop dataset for CASE from LIGGGHTS runs with one hidden effect
+    (or none), with its answer key beside it."""
+    from potatodem.campaign import RunStore
+    from potatodem.datasets import load_dataset
+    from potatodem.diagnosis import drop_model, synth
+    from potatodem.presets import get_preset
+
+    if list_cases:
+        for c in synth.CASES.values():
+            click.echo(synth.describe(c))
+        return
+    if case is None:
+        raise click.UsageError("give a CASE (potatodem synth --list shows them)")
+    spec = synth.get_case(case)
+    base = load_dataset(source)
+    folder = out if out is not None else Path("potatodem-results") / "synth" / f"{case}-{seed}"
+    rig = drop_model.DropRig(
+        base, get_preset(preset), RunStore(_runs_dir(runs)), workers, _quiet if quiet else _stderr
+    )
+    dataset_dir, answer = synth.generate(spec, rig, folder, seed, _quiet if quiet else _stderr)
+    c = answer["concealment"]
+    click.echo(
+        f"{case}: conventional restitution {c['conventional_restitution']:.3f} matches every "
+        f"mean rebound within {c['worst_sd']:.2f} sd (concealed)"
+    )
+    click.echo(str(dataset_dir))
 
 
 def register() -> None:
-    """Add ``diagnose`` to the ``main`` group."""
+    """Add ``diagnose`` and ``synth`` to the ``main`` group."""
     from potatodem.cli import main
 
     if "diagnose" not in main.commands:
         main.add_command(diagnose_command)
+    if "synth" not in main.commands:
+        main.add_command(synth_command)

@@ -84,9 +84,9 @@ PRESETS = {
         hopper_clump_spheres=10,
         hopper_faces_per_turn=36,
         hopper_discharge_tubers=20,
-        hopper_flow_tubers=20,
-        hopper_simulated_s=50.0,
-        hopper_replicates=2,
+        hopper_flow_tubers=40,
+        hopper_simulated_s=60.0,
+        hopper_replicates=3,
     ),
     "paper": Preset(
         name="paper",

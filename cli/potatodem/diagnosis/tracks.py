@@ -374,3 +374,35 @@ def simulated_bounces(run_dir, g: float | None = G) -> tuple[Bounce, ...]:
     if missing:
         raise PotatodemError(f"{path}: no column {', '.join(missing)} in the title line")
     return bounce_speeds(table["t_s"].to_numpy(), table["z_m"].to_numpy(), g=g)
+
+
+def _vertex_height(fit: ParabolaFit) -> float:
+    """The parabola's highest point (its value at the segment's start when it has no apex)."""
+    if fit.c2 < 0:
+        return float(fit.position(fit.t_ref - fit.c1 / (2.0 * fit.c2)))
+    return float(fit.position(fit.t_start))
+
+
+def track_observables(t, z, noise: float | None = None) -> dict:
+    """The first bounce of a drop track, every flight fitted with a free acceleration.
+
+    ``drop_m`` is the fall's fitted apex over the contact height, ``rebound_m`` the
+    rebound flight's apex over it, ``acceleration_m_s2`` the fall's fitted deceleration
+    (g for a true time base and scale), and the speeds are the two parabolas' slopes at
+    their crossing. Free fits make a scale error s and a time-base error f show as they
+    are: heights times s, speeds times s/f, acceleration times s/f^2, ratios unchanged.
+    """
+    b = bounce_speeds(t, z, g=None, noise=noise)[0]
+    fall, rise = b.before.fit, b.after.fit
+    return {
+        "impact_speed_m_s": b.impact_speed,
+        "rebound_speed_m_s": b.rebound_speed,
+        "ratio": b.ratio,
+        "acceleration_m_s2": -fall.acceleration,
+        "drop_m": _vertex_height(fall) - b.z_contact,
+        "rebound_m": _vertex_height(rise) - b.z_contact,
+        "t_contact_s": b.t_contact,
+        "z_contact_m": b.z_contact,
+        "fall_frames": fall.n_frames,
+        "rise_frames": rise.n_frames,
+    }

@@ -27,6 +27,7 @@ PLATE_SIZE_M = 0.4
 PLATE_MESH = "plate_400mm.stl"  # geometry.plate(PLATE_SIZE_M, PLATE_SIZE_M), shipped
 RELEASE_TOLERANCE_M = 0.0002  # slack of the insertion slab around the bounding sphere
 EXTRACTOR = "drop/1"
+BOUNCES_EXTRACTOR = "drop-bounces/1"
 SEEDS = {"seed_template": 15485863, "seed_distribution": 15485867, "seed_insert": 32452843}
 
 
@@ -66,8 +67,21 @@ def drop_spec(
     preset: Preset,
     label: str,
     geometry_: DropGeometry | None = None,
+    bounces: int = 1,
+    stiffness: dict | None = None,
 ) -> RunSpec:
-    """The run that drops ``clump`` from ``release_height_m`` (gap under its lowest point)."""
+    """The run that drops ``clump`` from ``release_height_m`` (gap under its lowest point).
+
+    ``bounces`` sets how many bounces the run lasts (rising to at most the release height
+    each time, so the record is long enough whatever the restitution). ``stiffness``
+    switches the normal model from ``hertz`` (damping set from coefficientRestitution, the
+    same restitution at every impact speed) to ``hertz/stiffness`` with the given
+    ``kn``, ``kt``, ``gamman``, ``gammat`` constants for every type pair (LIGGGHTS:
+    k_n = kn sqrt(delta R*), gamma_n = gamman M* sqrt(delta R*), which makes the
+    restitution fall with impact speed).
+    """
+    if not 1 <= int(bounces) <= 20:
+        raise EngineError(f"a drop run lasts 1 to 20 bounces, not {bounces}")
     release_height_m = check_range("release height (m)", release_height_m, 0.0, 5.0, open_low=True)
     shape = geometry_ or DropGeometry.of(
         clump, clump.mass_properties(card.density_kg_m3)["clump"]["com_m"]
@@ -76,8 +90,9 @@ def drop_spec(
     dt = card.time_step(
         clump.min_radius_m, preset.time_step_fraction, impact_speed_m_s=GRAVITY_M_S2 * fall_s
     )
-    # fall, rise to at most the release height (e <= 1), and a margin to see the apex
-    n_steps = int(math.ceil((2.0 * fall_s + 0.05) / dt))
+    # fall, rise to at most the release height (e <= 1) per bounce, and a margin to see
+    # the last apex
+    n_steps = int(math.ceil((2.0 * fall_s * int(bounces) + 0.05) / dt))
     print_every = max(1, int(round(preset.output_interval_s / dt)))
     centre_z = release_height_m + shape.com_above_lowest_m
     half = shape.bounding_radius_m + RELEASE_TOLERANCE_M
@@ -108,6 +123,8 @@ def drop_spec(
         "release_tolerance_mm": RELEASE_TOLERANCE_M * 1000,
         "print_every": print_every,
         "n_steps": n_steps,
+        "normal_model": "hertz/stiffness" if stiffness else "hertz",
+        "stiffness": _stiffness_tables(stiffness) if stiffness else None,
         **SEEDS,
     }
     deck = engine.render("drop.in.j2", context)
@@ -117,8 +134,8 @@ def drop_spec(
     return RunSpec(
         label=label,
         deck=deck,
-        extract=extract,
-        extractor=EXTRACTOR,
+        extract=extract if int(bounces) == 1 else extract_bounces,
+        extractor=EXTRACTOR if int(bounces) == 1 else BOUNCES_EXTRACTOR,
         inputs=inputs,
         parameters={
             "release_height_m": release_height_m,
@@ -128,8 +145,23 @@ def drop_spec(
             "time_step_s": dt,
             "n_spheres": clump.n_spheres,
             "preset": preset.name,
+            **({"bounces": int(bounces)} if int(bounces) != 1 else {}),
+            **({"stiffness": dict(stiffness)} if stiffness else {}),
         },
     )
+
+
+STIFFNESS_KEYS = ("kn", "kt", "gamman", "gammat")
+
+
+def _stiffness_tables(stiffness: dict) -> dict:
+    """``peratomtypepair`` value lists of the hertz/stiffness constants (one value for
+    every type pair)."""
+    missing = [k for k in STIFFNESS_KEYS if k not in stiffness]
+    if missing:
+        raise EngineError(f"hertz/stiffness needs {', '.join(missing)}")
+    n = len(ATOM_TYPES)
+    return {k: [float(stiffness[k])] * (n * n) for k in STIFFNESS_KEYS}
 
 
 def extract(run_dir: Path) -> dict:
@@ -141,6 +173,19 @@ def extract(run_dir: Path) -> dict:
         track["vz_m_s"].to_numpy(),
         track["spin_rad_s"].to_numpy(),
     )
+
+
+def extract_bounces(run_dir: Path) -> dict:
+    """The first bounce's observables, and the centre of mass's track through the code a
+    camera track goes through (:func:`potatodem.diagnosis.tracks.track_observables`:
+    parabolas with a free acceleration fitted to the fall and to the rebound)."""
+    from potatodem.diagnosis.tracks import NOISE_FLOOR_M, track_observables
+
+    track = engine.parse_print(Path(run_dir) / "track.txt")
+    out = extract(run_dir)
+    t, z = track["t_s"].to_numpy(), track["z_m"].to_numpy()
+    out["track"] = track_observables(t, z, noise=NOISE_FLOOR_M)
+    return out
 
 
 def first_bounce(t, gap, vz, spin) -> dict:

@@ -1,0 +1,559 @@
+"""Diagnosis of the drop test: locate, explain, model, select.
+
+1. Baseline: the ``hertz`` contact with one restitution, refitted to the recordings by
+   weighted least squares (the residuals are in units of the recording noise,
+   :func:`potatodem.diagnosis.recordings.noise_sd`).
+2. Locate: residual views — each component against release height (trend, and per-height
+   homogeneity: one parameter for every height), session time, landing face, specimen mass,
+   and its mean level — each with a parametric-bootstrap p-value (the fitted model plus
+   recording noise, refitted) and Holm's family-wise control across the views; plus the
+   conservation check (no rebound faster than its impact).
+3. Explain and select: each candidate of the catalogue that these recordings can test is
+   refitted (its contact model's LIGGGHTS grid, or its set-up/measurement transform) and
+   accepted only through the gate: BIC lower by at least :data:`GATE_BIC`, the held-out
+   (highest) release heights predicted at least :data:`GATE_HELDOUT` better, its
+   parameter's 95 % profile interval inside the catalogue range and excluding "off", and
+   the views that triggered the search no longer significant. Effects are added one at a
+   time until none passes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize, stats
+
+from potatodem.diagnosis import drop_model
+from potatodem.diagnosis.catalogue import get_effect
+from potatodem.diagnosis.recordings import DropObservations
+
+GATE_BIC = 10.0
+GATE_HELDOUT = 0.30
+ALPHA = 0.05
+CHI2_95 = stats.chi2.ppf(0.95, 1)
+TIE_BIC = 2.0
+
+# candidate id -> (kind of change, what it changes)
+EXTRA = {
+    "height-datum": "datum_offset",
+    "camera-scale": "scale_factor",
+    "frame-rate": "time_scale_factor",
+    "session-drift": "drift",
+}
+CONTACT = {"speed-dependent-restitution": drop_model.STIFFNESS}
+CANDIDATES = tuple(CONTACT) + tuple(EXTRA)
+# catalogue parameter holding each extra's range
+CATALOGUE_PARAMETER = {
+    "datum_offset": "datum_offset",
+    "scale_factor": "scale_factor",
+    "time_scale_factor": "time_scale_factor",
+    "drift": "restitution_drift",
+}
+COVARIATES = (
+    ("release height", "height_m", "trend"),
+    ("release height", "release_height_mm", "groups"),
+    ("session time", "hours", "trend"),
+    ("landing face", "face", "groups"),
+    ("specimen mass", "mass_g", "trend"),
+)
+
+
+def extra_range(name: str) -> tuple[float, float, float]:
+    effect = next(e for e, p in EXTRA.items() if p == name)
+    par = next(p for p in get_effect(effect).parameters if p.name == CATALOGUE_PARAMETER[name])
+    return float(par.low), float(par.high), float(par.off_value)
+
+
+@dataclass
+class Fit:
+    effects: tuple[str, ...]
+    names: tuple[str, ...]
+    x: np.ndarray
+    chi2: float
+    n: int
+    pred: dict
+    z: dict  # component -> standardised residuals
+
+    @property
+    def k(self) -> int:
+        return len(self.x)
+
+    @property
+    def bic(self) -> float:
+        return self.chi2 + self.k * math.log(self.n)
+
+    def params(self) -> dict[str, float]:
+        return dict(zip(self.names, (float(v) for v in self.x), strict=True))
+
+
+@dataclass
+class Problem:
+    """The observations, the contact grids and the fitting machinery."""
+
+    obs: DropObservations
+    grids: dict  # ContactModel.id -> Grid
+    rng: np.random.Generator
+    bootstrap: int = 499
+    _cache: dict = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ model
+    def structure(self, effects) -> tuple[drop_model.Grid, tuple[str, ...]]:
+        model = drop_model.BASE
+        extras = []
+        for e in effects:
+            if e in CONTACT:
+                model = CONTACT[e]
+            else:
+                extras.append(EXTRA[e])
+        return self.grids[model.id], ("theta", *extras)
+
+    def applicable(self) -> dict[str, str | None]:
+        """Each candidate: None when these recordings can test it, else why not."""
+        tracks = self.obs.level == "tracks"
+        table = self.obs.table
+        out: dict[str, str | None] = {}
+        for c in CANDIDATES:
+            why = None
+            if c in ("camera-scale", "frame-rate") and not tracks:
+                why = "needs camera tracks (tests.drop.tracks): heights alone cannot tell it from a restitution change"
+            if c == "session-drift" and (not tracks or table["hours"].nunique() < 3):
+                why = "needs each drop's time in the session (elapsed_min in tests.drop.trials)"
+            if c in CONTACT and table["height_m"].nunique() < 3:
+                why = "needs at least three release heights"
+            out[c] = why
+        return out
+
+    def _data(self, data=None) -> dict:
+        if data is not None:
+            return data
+        return {c: self.obs.table[c].to_numpy(float) for c in self.obs.components}
+
+    def sigma(self, c: str):
+        if self.obs.level == "summary":
+            return self.obs.table["rebound_sigma"].to_numpy(float)
+        return self.obs.sigma[c]
+
+    def predict(self, effects, x, rows=None) -> dict:
+        grid, names = self.structure(effects)
+        params = dict(zip(names, x, strict=True))
+        table = self.obs.table if rows is None else self.obs.table.iloc[rows]
+        params["hours_ref"] = float(self.obs.table["hours"].mean())
+        return drop_model.predict(grid, params, table["height_m"], table["hours"])
+
+    def _residuals(self, effects, x, data, rows) -> tuple[np.ndarray, dict]:
+        pred = self.predict(effects, x, rows)
+        z = {}
+        for c in self.obs.components:
+            y = data[c] if rows is None else data[c][rows]
+            s = self.sigma(c)
+            if not np.isscalar(s) and rows is not None:
+                s = s[rows]
+            z[c] = (y - pred[c]) / s
+        return np.concatenate([z[c] for c in self.obs.components]), pred
+
+    def bounds(self, effects):
+        grid, names = self.structure(effects)
+        lo, hi = [], []
+        for n in names:
+            if n == "theta":
+                a, b = grid.bounds
+            else:
+                a, b, _ = extra_range(n)
+            lo.append(a)
+            hi.append(b)
+        return np.array(lo), np.array(hi)
+
+    def fit(self, effects, data=None, rows=None, fixed: dict | None = None) -> Fit:
+        """Weighted least squares of ``effects`` (on top of the baseline)."""
+        effects = tuple(effects)
+        data = self._data(data)
+        grid, names = self.structure(effects)
+        lo, hi = self.bounds(effects)
+        fixed = fixed or {}
+        free = [i for i, n in enumerate(names) if n not in fixed]
+
+        def full(xf):
+            x = np.empty(len(names))
+            for i, n in enumerate(names):
+                x[i] = fixed[n] if n in fixed else 0.0
+            x[free] = xf
+            return x
+
+        def fun(xf):
+            return self._residuals(effects, full(xf), data, rows)[0]
+
+        starts = []
+        for theta in np.linspace(grid.bounds[0], grid.bounds[1], 4)[1:-1]:
+            x0 = []
+            for i in free:
+                n = names[i]
+                x0.append(theta if n == "theta" else extra_range(n)[2])
+            starts.append(np.clip(np.array(x0), lo[free] + 1e-9, hi[free] - 1e-9))
+        best = None
+        for x0 in starts:
+            if not free:
+                r = fun(np.array([]))
+                sol = optimize.OptimizeResult(x=np.array([]), fun=r)
+            else:
+                sol = optimize.least_squares(
+                    fun, x0, bounds=(lo[free], hi[free]), x_scale="jac", method="trf"
+                )
+            cost = float(np.sum(sol.fun**2))
+            if best is None or cost < best[0]:
+                best = (cost, sol.x)
+        x = full(best[1])
+        r, pred = self._residuals(effects, x, data, rows)
+        zs, start = {}, 0
+        m = len(r) // len(self.obs.components)
+        for c in self.obs.components:
+            zs[c] = r[start : start + m]
+            start += m
+        return Fit(effects, names, x, float(np.sum(r**2)), len(r), pred, zs)
+
+    # ------------------------------------------------------------------ views
+    def _covariates(self) -> list[tuple[tuple[str, str], str, object]]:
+        """The views' covariates as arrays: (key, kind, values or group masks)."""
+        if "covariates" in self._cache:
+            return self._cache["covariates"]
+        table, out = self.obs.table, []
+        n = len(table)
+        for label, column, kind in COVARIATES:
+            if column not in table.columns:
+                continue
+            v = table[column]
+            if kind == "trend":
+                x = v.to_numpy(float)
+                if np.unique(x).size < 3 or n < 5:
+                    continue
+                out.append(((label, "trend"), kind, (x - x.mean()) / (x.std() or 1.0)))
+            else:
+                masks = [(v == g).to_numpy() for g in v.unique()]
+                masks = [m for m in masks if m.sum() >= 2]
+                if len(masks) < 2:
+                    continue
+                out.append(((label, "groups"), kind, masks))
+        self._cache["covariates"] = out
+        return out
+
+    def views(self, fit: Fit) -> dict[tuple[str, str], tuple[float, dict]]:
+        """Every residual view of ``fit``: its statistic (larger: more structure), summed
+        over the components as chi-square-like terms (the squared t of a trend, the
+        between-group F times its degrees of freedom, n times the squared mean), and each
+        component's share."""
+        out: dict[tuple[str, str], tuple[float, dict]] = {}
+
+        def add(key, comp, value):
+            total, parts = out.get(key, (0.0, {}))
+            parts[comp] = value
+            out[key] = (total + value, parts)
+
+        covariates = self._covariates()
+        for c in self.obs.components:
+            z = fit.z[c]
+            n = len(z)
+            if self.obs.level == "summary":
+                add(("all conditions", "goodness of fit"), c, float(np.sum(z**2)))
+            else:
+                add(("level", "mean"), c, float(n * z.mean() ** 2))
+            zc = z - z.mean()
+            szz = float(zc @ zc)
+            for key, kind, cov in covariates:
+                if szz <= 0:
+                    add(key, c, 0.0)
+                    continue
+                if kind == "trend":
+                    r = float(cov @ zc) / math.sqrt(float(cov @ cov) * szz)
+                    r2 = min(r * r, 1 - 1e-12)
+                    add(key, c, r2 * (n - 2) / (1 - r2))
+                else:
+                    used = np.zeros(n, bool)
+                    between, within, dof_w = 0.0, 0.0, 0
+                    for m in cov:
+                        g = z[m]
+                        between += len(g) * (g.mean() - z[np.any(cov, axis=0)].mean()) ** 2
+                        within += float(((g - g.mean()) ** 2).sum())
+                        dof_w += len(g) - 1
+                        used |= m
+                    k = len(cov)
+                    f = (between / (k - 1)) / (within / dof_w) if within > 0 else 0.0
+                    add(key, c, f * (k - 1))
+        return out
+
+    def simulate(self, fit: Fit) -> dict:
+        """Recording-noise replicate of the fitted model's predictions."""
+        out = {}
+        for c in self.obs.components:
+            s = self.sigma(c)
+            out[c] = fit.pred[c] + s * self.rng.standard_normal(len(fit.pred[c]))
+        return out
+
+    def locate(self, fit: Fit, keys=None) -> list[dict]:
+        """The views of ``fit`` with bootstrap p-values and Holm-adjusted p-values."""
+        observed = self.views(fit)
+        if keys is not None:
+            observed = {k: v for k, v in observed.items() if k in keys}
+        if not observed:
+            return []
+        exceed = dict.fromkeys(observed, 0)
+        for _ in range(self.bootstrap):
+            boot = self.fit(fit.effects, data=self.simulate(fit))
+            stats_b = self.views(boot)
+            for k, (v, _) in observed.items():
+                if stats_b.get(k, (0.0, {}))[0] >= v - 1e-12:
+                    exceed[k] += 1
+        rows = []
+        for k, (v, parts) in observed.items():
+            p = (1 + exceed[k]) / (1 + self.bootstrap)
+            top = max(parts, key=parts.get)
+            what = {"trend": "trend", "groups": "differences between groups"}.get(k[1], k[1])
+            view = (
+                f"residuals vs {k[0]} ({what})"
+                if k[0] not in ("level", "all conditions")
+                else f"residual {k[1]} level" if k[0] == "level" else "goodness of fit"
+            )
+            rows.append(
+                {
+                    "test": "drop",
+                    "view": view,
+                    "key": list(k),
+                    "statistic": v,
+                    "components": parts,
+                    "largest": drop_model.COMPONENT_LABELS.get(top, top),
+                    "p": p,
+                }
+            )
+        rows.sort(key=lambda r: (r["p"], -r["statistic"]))
+        m = len(rows)
+        running = 0.0
+        for i, r in enumerate(rows):
+            running = max(running, min(1.0, (m - i) * r["p"]))
+            r["p_holm"] = running
+            r["significant"] = running < ALPHA
+        return rows
+
+    def conservation(self) -> list[dict]:
+        """A passive collision cannot rebound faster than it hit."""
+        if self.obs.level == "summary":
+            bad = self.obs.table[self.obs.table["rebound"] > 1.0]
+            if len(bad):
+                return [{"test": "drop", "view": "conservation: rebound above release", "p": 0.0}]
+            return []
+        ratio = self.obs.table["ratio"].to_numpy(float)
+        s = self.obs.sigma["ratio"]
+        z = (ratio - 1.0) / s
+        worst = float(z.max())
+        p = float(min(1.0, len(z) * stats.norm.sf(worst)))
+        if p < ALPHA:
+            return [
+                {
+                    "test": "drop",
+                    "view": "conservation: rebound faster than impact",
+                    "statistic": worst,
+                    "p": p,
+                    "significant": True,
+                }
+            ]
+        return []
+
+    # ------------------------------------------------------------------ intervals
+    def profile_interval(self, effects, name: str, fit: Fit) -> tuple[float | None, float | None]:
+        """95 % profile-likelihood interval of one parameter (None: reaches its bound)."""
+        grid, names = self.structure(effects)
+        i = names.index(name)
+        lo, hi = self.bounds(effects)
+        best = fit.x[i]
+
+        def excess(v):
+            return self.fit(effects, fixed={name: v}).chi2 - fit.chi2 - CHI2_95
+
+        def edge(limit):
+            if excess(limit) < 0:
+                return None
+            return float(optimize.brentq(excess, min(best, limit), max(best, limit), xtol=1e-6))
+
+        return edge(lo[i]), edge(hi[i])
+
+    # ------------------------------------------------------------------ held out
+    def split(self) -> tuple[np.ndarray, np.ndarray, list[float]]:
+        heights = np.sort(self.obs.table["release_height_mm"].unique())
+        n_out = max(1, len(heights) // 3)
+        out_h = heights[-n_out:]
+        held = self.obs.table["release_height_mm"].isin(out_h).to_numpy()
+        return np.flatnonzero(~held), np.flatnonzero(held), [float(h) for h in out_h]
+
+    def heldout(self, effects) -> dict:
+        train, test, _ = self.split()
+        data = self._data()
+        f = self.fit(effects, rows=train)
+        r, pred = self._residuals(effects, f.x, data, test)
+        table = self.obs.table.iloc[test]
+        mm = (data["rebound"][test] - pred["rebound"]) * table["release_height_mm"].to_numpy()
+        return {"rms_z": float(np.sqrt(np.mean(r**2))), "rebound_mm": float(np.sqrt(np.mean(mm**2)))}
+
+    # ------------------------------------------------------------------ detectability
+    def smallest_detectable(self, base: Fit, effect: str) -> float | None:
+        """The smallest departure of ``effect``'s parameter from off that would lower BIC
+        by :data:`GATE_BIC` in these recordings (noise-free expectation)."""
+        if effect not in EXTRA:
+            return None
+        name = EXTRA[effect]
+        low, high, off = extra_range(name)
+        effects = (*base.effects, effect)
+        _, names = self.structure(effects)
+
+        def gain(m, sign):
+            x = list(base.x) + [off + sign * m]
+            data = self.predict(effects, np.array(x))
+            return self.fit(base.effects, data=data).chi2 - GATE_BIC - math.log(base.n)
+
+        found = []
+        for sign, limit in ((1, high - off), (-1, off - low)):
+            if gain(limit, sign) < 0:
+                continue
+            found.append(float(optimize.brentq(lambda m: gain(m, sign), 1e-9, limit, xtol=1e-7)))
+        return min(found) if found else None
+
+
+def _describe_value(name: str, value: float, grid_model) -> str:
+    if name == "theta":
+        return grid_model.describe(value)
+    unit = {"datum_offset": " mm", "drift": " per hour"}.get(name, "")
+    shown = value * 1000 if name == "datum_offset" else value
+    return f"{name} {shown:.4g}{unit}"
+
+
+def select(problem: Problem, report=lambda line: None) -> dict:
+    """Baseline, located mismatches, candidates through the gate, the accepted effects."""
+    base = problem.fit(())
+    located = problem.locate(base)
+    conservation = problem.conservation()
+    mismatches = [r for r in located if r["significant"]] + conservation
+    report(
+        f"baseline: {drop_model.BASE.describe(base.x[0])}, chi2 {base.chi2:.1f} over "
+        f"{base.n} values; {len(mismatches)} significant view(s) of {len(located)}"
+    )
+    applicable = problem.applicable()
+    accepted: list[str] = []
+    current = base
+    triggers = {tuple(r["key"]) for r in located if r["significant"]}
+    rounds = []
+    ties = []
+    while True:
+        results = []
+        for cand in CANDIDATES:
+            if cand in accepted:
+                continue
+            if applicable[cand]:
+                continue
+            if cand in CONTACT and any(a in CONTACT for a in accepted):
+                continue
+            effects = (*current.effects, cand)
+            f = problem.fit(effects)
+            delta = current.bic - f.bic
+            before = problem.heldout(current.effects)
+            after = problem.heldout(effects)
+            improvement = 1.0 - after["rms_z"] / before["rms_z"] if before["rms_z"] > 0 else 0.0
+            grid, names = problem.structure(effects)
+            new = [n for n in names if n not in problem.structure(current.effects)[1]] or [
+                "theta"
+            ]
+            params = {}
+            inside, excludes_off = True, True
+            for n in new:
+                lo_ci, hi_ci = problem.profile_interval(effects, n, f)
+                value = f.params()[n]
+                params[n] = {"value": value, "interval_95": [lo_ci, hi_ci]}
+                if lo_ci is None or hi_ci is None:
+                    inside = False
+                if n in EXTRA.values():
+                    off = extra_range(n)[2]
+                    if lo_ci is not None and hi_ci is not None and lo_ci <= off <= hi_ci:
+                        excludes_off = False
+            reasons = []
+            if delta < GATE_BIC:
+                reasons.append(f"BIC fell by {delta:.1f} (< {GATE_BIC:g})")
+            if improvement < GATE_HELDOUT:
+                reasons.append(
+                    f"held-out heights predicted {improvement:.0%} better (< {GATE_HELDOUT:.0%})"
+                )
+            if not inside:
+                reasons.append("its parameter's 95 % interval reaches the end of its range")
+            if not excludes_off:
+                reasons.append("its parameter's 95 % interval includes 'off'")
+            resolved = None
+            if not reasons:
+                after_views = problem.locate(f, keys=triggers) if triggers else []
+                still = [r for r in after_views if r["significant"]]
+                resolved = not still
+                if still:
+                    reasons.append(
+                        "the views that triggered the search stay significant: "
+                        + "; ".join(r["view"] for r in still)
+                    )
+            results.append(
+                {
+                    "id": cand,
+                    "kind": get_effect(cand).kind,
+                    "parameters": params,
+                    "fit": {n: float(v) for n, v in f.params().items()},
+                    "delta_bic": delta,
+                    "heldout_before": before,
+                    "heldout_after": after,
+                    "heldout_improvement": improvement,
+                    "passes": not reasons,
+                    "reason": "passes the gate" if not reasons else "; ".join(reasons),
+                    "_fit": f,
+                }
+            )
+        results.sort(key=lambda r: -r["delta_bic"])
+        rounds.append(results)
+        passing = [r for r in results if r["passes"]]
+        for r in results:
+            report(
+                f"  {r['id']}: dBIC {r['delta_bic']:+.1f}, held-out "
+                f"{r['heldout_improvement']:+.0%}: {r['reason']}"
+            )
+        if not passing:
+            break
+        top = passing[0]
+        if len(passing) > 1 and passing[0]["delta_bic"] - passing[1]["delta_bic"] < TIE_BIC:
+            ties.append([passing[0]["id"], passing[1]["id"]])
+        accepted.append(top["id"])
+        current = top["_fit"]
+        located_now = problem.locate(current, keys=None)
+        triggers = {tuple(r["key"]) for r in located_now if r["significant"]}
+        if len(accepted) >= 3:
+            break
+
+    # one ranked list: each candidate's best showing over the rounds
+    ranked: dict[str, dict] = {}
+    for results in rounds:
+        for r in results:
+            if r["id"] not in ranked or r["id"] in accepted:
+                ranked[r["id"]] = r
+    candidates = sorted(ranked.values(), key=lambda r: (r["id"] not in accepted, -r["delta_bic"]))
+    for r in candidates:
+        r["accepted"] = r["id"] in accepted
+        r.pop("_fit", None)
+    final = current
+    final_views = problem.locate(final) if accepted else located
+    not_testable = {c: why for c, why in applicable.items() if why}
+    detectable = {}
+    if not accepted:
+        for c in EXTRA:
+            if applicable[c] is None:
+                detectable[c] = problem.smallest_detectable(base, c)
+    return {
+        "baseline": base,
+        "final": final,
+        "located": located,
+        "final_views": final_views,
+        "mismatches": mismatches,
+        "candidates": candidates,
+        "accepted": accepted,
+        "ties": ties,
+        "not_testable": not_testable,
+        "smallest_detectable": detectable,
+    }

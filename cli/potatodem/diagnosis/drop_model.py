@@ -1,0 +1,215 @@
+"""The drop test as a model the diagnosis can fit: LIGGGHTS runs on a grid, observation
+transforms for the set-up and measurement effects.
+
+A contact model's runs cover the recording's release heights and a grid of its parameter
+(the ``hertz`` restitution, or the ``hertz/stiffness`` damping constant for
+speed-dependent restitution). Every run's centre-of-mass track goes through
+:func:`potatodem.diagnosis.tracks.track_observables`, the code a camera track goes
+through. Between grid points the observables are interpolated by a bicubic spline over
+parameter and release height through every run.
+
+A trial's observables, each made dimensionless:
+
+- ``ratio``: rebound over impact speed of the first bounce;
+- ``speed``: impact speed over sqrt(2 g H), H the nominal release height;
+- ``acceleration``: the fall's fitted deceleration over g;
+- ``drop``: the fall's fitted apex over the contact height, over H;
+- ``rebound``: the rebound's apex over the contact height, over H.
+
+The set-up and measurement effects act on them in closed form: a release height datum d
+makes the true drop H + d; a camera scale s multiplies heights, speeds and the
+acceleration by s; a time base f (nominal over actual frame interval) divides speeds by f
+and the acceleration by f^2; a drift b per hour moves the contact parameter with the
+trial's time in the session.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import RectBivariateSpline
+
+from potatodem.campaign import RunStore, execute
+from potatodem.experiments import drop
+from potatodem.materials import card_from_dataset
+from potatodem.presets import Preset
+
+G = 9.81
+COMPONENTS = ("ratio", "speed", "acceleration", "drop", "rebound")
+COMPONENT_LABELS = {
+    "ratio": "rebound/impact speed",
+    "speed": "impact speed / sqrt(2gH)",
+    "acceleration": "fitted fall acceleration / g",
+    "drop": "fitted drop / H",
+    "rebound": "rebound height / H",
+}
+# grid of each contact model's parameter (theta): restitution, or log10 of gamman
+RESTITUTION_GRID = tuple(np.round(np.linspace(0.60, 0.95, 6), 4))
+LOG_GAMMAN_GRID = tuple(np.round(np.linspace(4.2, 5.0, 6), 4))
+BOUNCES = 2  # the run lasts two bounces: the first rebound's flight is whole
+
+
+@dataclass(frozen=True)
+class ContactModel:
+    """One contact model's description: its id, parameter name and grid."""
+
+    id: str
+    parameter: str
+    unit: str
+    grid: tuple[float, ...]
+    describe: Callable[[float], str]
+
+
+BASE = ContactModel(
+    "hertz",
+    "restitution",
+    "-",
+    RESTITUTION_GRID,
+    lambda th: f"hertz, coefficientRestitution {th:.3f}",
+)
+STIFFNESS = ContactModel(
+    "hertz/stiffness",
+    "log10_gamman",
+    "log10 1/(m s)",
+    LOG_GAMMAN_GRID,
+    lambda th: f"hertz/stiffness, gamman {10**th:.3g} 1/(m s)",
+)
+
+
+@dataclass
+class Grid:
+    """Observables of one contact model's runs: ``values[c]`` is [n_theta, n_heights]."""
+
+    model: ContactModel
+    heights_m: np.ndarray
+    theta: np.ndarray
+    values: dict[str, np.ndarray]
+    runs: list[str] = field(default_factory=list)
+
+    def __post_init__(self):
+        # an interpolating bicubic spline over (parameter, release height); quadratic or
+        # linear along heights when fewer heights were run
+        kx = min(3, len(self.theta) - 1)
+        ky = min(3, len(self.heights_m) - 1)
+        self._spline = {
+            c: RectBivariateSpline(self.theta, self.heights_m, v, kx=kx, ky=ky, s=0)
+            for c, v in self.values.items()
+        }
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        return float(self.theta[0]), float(self.theta[-1])
+
+    def at(self, component: str, heights_m, theta) -> np.ndarray:
+        """The component at each trial's (true) release height and parameter value."""
+        h = np.atleast_1d(np.asarray(heights_m, dtype=float))
+        th = np.broadcast_to(np.asarray(theta, dtype=float), h.shape)
+        return self._spline[component].ev(th, h)
+
+
+def drop_card(dataset):
+    """The drop test's card: friction off as in the study (``tests.drop.friction``)."""
+    friction = float(dataset.get("tests.drop.friction", 0.0))
+    card = card_from_dataset(dataset)
+    card = card.with_pair("friction", "potato", "steel", friction)
+    return card.with_pair("rolling_friction", "potato", "steel", friction)
+
+
+def stiffness_constants(card, log10_gamman: float) -> dict:
+    """hertz/stiffness constants: kn = kt = 4/3 E* of potato on steel (the Hertz spring the
+    ``hertz`` model derives from Young's modulus), gamman = gammat = 10**log10_gamman."""
+    e_p, e_s = card.youngs_modulus_pa["potato"], card.youngs_modulus_pa["steel"]
+    nu_p, nu_s = card.poisson_ratio["potato"], card.poisson_ratio["steel"]
+    e_star = 1.0 / ((1 - nu_p**2) / e_p + (1 - nu_s**2) / e_s)
+    k = 4.0 / 3.0 * e_star
+    gamma = 10.0 ** float(log10_gamman)
+    return {"kn": k, "kt": k, "gamman": gamma, "gammat": gamma}
+
+
+class DropRig:
+    """Drop runs of the dataset's specimen at any height and contact parameter."""
+
+    def __init__(self, dataset, preset: Preset, store: RunStore, workers: int = 1, report=None):
+        from potatodem.workflows.common import clump_for_specimen
+
+        self.dataset, self.preset, self.store = dataset, preset, store
+        self.workers, self.report = workers, report or (lambda line: None)
+        self.card = drop_card(dataset)
+        specimen = dataset.get("tests.drop.specimen")
+        self.clump, self.clump_info = clump_for_specimen(dataset, specimen, preset)
+        com = np.array(self.clump_info["com_clump_frame_mm"]) / 1000.0
+        self.shape = drop.DropGeometry.of(self.clump, com)
+
+    def spec(self, model: ContactModel, theta: float, height_m: float, label: str | None = None):
+        card, stiffness = self.card, None
+        if model is BASE:
+            card = card.with_pair("restitution", "potato", "steel", float(theta))
+        else:
+            stiffness = stiffness_constants(card, theta)
+        return drop.drop_spec(
+            card,
+            self.clump,
+            float(height_m),
+            self.preset,
+            label=label or f"drop {height_m * 1000:.0f} mm, {model.describe(theta)}",
+            geometry_=self.shape,
+            bounces=BOUNCES,
+            stiffness=stiffness,
+        )
+
+    def run(self, specs) -> list:
+        return execute(self.store, specs, workers=self.workers, report=self.report)
+
+    def grid(self, model: ContactModel, heights_m) -> Grid:
+        heights = np.array(sorted({round(float(h), 6) for h in heights_m}))
+        if len(heights) < 2:
+            raise ValueError("a drop grid needs at least two release heights")
+        theta = np.array(model.grid, dtype=float)
+        specs = [self.spec(model, th, h) for th in theta for h in heights]
+        outcomes = self.run(specs)
+        values = {c: np.empty((len(theta), len(heights))) for c in COMPONENTS}
+        for k, outcome in enumerate(outcomes):
+            i, j = divmod(k, len(heights))
+            obs = normalise(outcome.result["observables"]["track"], heights[j])
+            for c in COMPONENTS:
+                values[c][i, j] = obs[c]
+        return Grid(model, heights, theta, values, [o.run_dir.name for o in outcomes])
+
+
+def normalise(track_obs: dict, nominal_height_m: float) -> dict:
+    """A track's observables (:func:`track_observables`) made dimensionless."""
+    h = float(nominal_height_m)
+    return {
+        "ratio": track_obs["ratio"],
+        "speed": track_obs["impact_speed_m_s"] / math.sqrt(2.0 * G * h),
+        "acceleration": track_obs["acceleration_m_s2"] / G,
+        "drop": track_obs["drop_m"] / h,
+        "rebound": track_obs["rebound_m"] / h,
+    }
+
+
+def predict(grid: Grid, params: dict, heights_m, hours) -> dict[str, np.ndarray]:
+    """Every component for trials at nominal ``heights_m`` and session times ``hours``.
+
+    ``params``: ``theta`` (the grid's parameter), and optionally ``datum_offset`` (m),
+    ``scale_factor``, ``time_scale_factor``, ``drift`` (theta per hour)."""
+    h_nom = np.asarray(heights_m, dtype=float)
+    h_true = h_nom + float(params.get("datum_offset", 0.0))
+    theta = float(params["theta"]) + float(params.get("drift", 0.0)) * (
+        np.asarray(hours, dtype=float) - float(params.get("hours_ref", 0.0))
+    )
+    lo, hi = grid.bounds
+    theta = np.clip(theta, lo, hi)
+    s = float(params.get("scale_factor", 1.0))
+    f = float(params.get("time_scale_factor", 1.0))
+    grow = h_true / h_nom
+    return {
+        "ratio": grid.at("ratio", h_true, theta),
+        "speed": grid.at("speed", h_true, theta) * np.sqrt(grow) * s / f,
+        "acceleration": grid.at("acceleration", h_true, theta) * s / f**2,
+        "drop": grid.at("drop", h_true, theta) * grow * s,
+        "rebound": grid.at("rebound", h_true, theta) * grow * s,
+    }

@@ -1,0 +1,178 @@
+"""Replicate-level drop recordings: the trials table and the camera tracks.
+
+Two optional files beside the summary ``recording`` of ``[tests.drop]`` (which stays valid
+and is what the calibration reads):
+
+``tests.drop.trials`` — one row per drop: ``trial_id``, ``order`` (acquisition order),
+``elapsed_min`` (minutes since the session began), ``release_height_mm`` (as set on the
+stand), ``face`` (what landed: ``skin`` or ``cut``), ``mass_g``; ``camera_fps`` may be given
+per trial, else ``tests.drop.camera_fps``.
+
+``tests.drop.tracks`` — the camera's centroid track of every trial: ``trial_id``, ``t_s``,
+``z_mm`` (height above the plate, up positive), optionally ``x_mm``.
+
+The observables come from each track through
+:func:`potatodem.diagnosis.tracks.track_observables`, the code simulated tracks go
+through. Bad rows get one line naming the file, line and column.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from potatodem.datasets import read_recording
+from potatodem.diagnosis import drop_model
+from potatodem.diagnosis.tracks import track_observables
+from potatodem.errors import DatasetError, PotatodemError
+
+TRIAL_COLUMNS = ("trial_id", "order", "elapsed_min", "release_height_mm", "face", "mass_g")
+TRACK_COLUMNS = ("trial_id", "t_s", "z_mm")
+
+
+@dataclass
+class DropObservations:
+    """What the diagnosis fits: per-trial components or per-height summary means."""
+
+    level: str  # "tracks" | "summary"
+    table: pd.DataFrame  # one row per trial (tracks) or per height (summary)
+    sigma: dict[str, float]  # noise sd of each component (tracks level)
+    components: tuple[str, ...]
+    source: str
+
+    @property
+    def n(self) -> int:
+        return int(len(self.table)) * (len(self.components) if self.level == "tracks" else 1)
+
+
+def _resolve(dataset, key: str) -> Path | None:
+    relative = dataset.get(key, None)
+    if relative is None:
+        return None
+    root = Path(dataset.toml_path).parent
+    path = root / str(relative)
+    if Path(str(relative)).is_absolute() or not path.resolve().is_relative_to(root.resolve()):
+        raise DatasetError(dataset.toml_path, f"{key} {relative!r} must lie inside the dataset")
+    if not path.is_file():
+        raise DatasetError(dataset.toml_path, f"{key}: file not found: {path}")
+    return path
+
+
+def _require(recording, columns, what: str) -> None:
+    missing = [c for c in columns if c not in recording.table.columns]
+    if missing:
+        raise DatasetError(
+            recording.path,
+            f"the {what} table needs column(s) {', '.join(missing)} "
+            f"(has: {', '.join(recording.table.columns)})",
+            recording.header_line,
+            missing[0],
+        )
+
+
+def load_drop(dataset) -> DropObservations:
+    """The drop test's observations: tracks when the dataset has them, else the summary."""
+    trials_path = _resolve(dataset, "tests.drop.trials")
+    tracks_path = _resolve(dataset, "tests.drop.tracks")
+    if trials_path is None or tracks_path is None:
+        return _summary(dataset)
+    trials = read_recording(trials_path, "drop-trials")
+    tracks = read_recording(tracks_path, "drop-tracks", optional_columns=("x_mm",))
+    _require(trials, TRIAL_COLUMNS, "trials")
+    _require(tracks, TRACK_COLUMNS, "tracks")
+    table = trials.table.copy()
+    ids = table["trial_id"].astype(str)
+    dup = ids[ids.duplicated()]
+    if len(dup):
+        line = trials.row_lines[int(dup.index[0])]
+        raise DatasetError(trials.path, f"trial {dup.iloc[0]!r} appears twice", line, "trial_id")
+    for i, h in enumerate(table["release_height_mm"]):
+        if not 10.0 <= float(h) <= 5000.0:
+            raise DatasetError(
+                trials.path,
+                f"release height {h:g} mm outside 10-5000 mm",
+                trials.row_lines[i],
+                "release_height_mm",
+            )
+    by_trial = {k: g for k, g in tracks.table.groupby(tracks.table["trial_id"].astype(str))}
+    rows = []
+    for i, trial in enumerate(ids):
+        if trial not in by_trial:
+            raise DatasetError(
+                tracks.path, f"no track rows for trial {trial!r} of {trials.path.name}"
+            )
+        frames = by_trial[trial].sort_values("t_s")
+        t = frames["t_s"].to_numpy(float)
+        z = frames["z_mm"].to_numpy(float) / 1000.0
+        first = tracks.row_lines[int(frames.index[0])]
+        if np.any(np.diff(t) <= 0):
+            raise DatasetError(tracks.path, f"trial {trial!r}: repeated time stamps", first, "t_s")
+        try:
+            obs = track_observables(t, z)
+        except PotatodemError as exc:
+            raise DatasetError(tracks.path, f"trial {trial!r}: {exc}", first, "z_mm") from None
+        h = float(table["release_height_mm"].iloc[i]) / 1000.0
+        rows.append(
+            {
+                **drop_model.normalise(obs, h),
+                "rebound_mm": obs["rebound_m"] * 1000.0,
+                "frames": len(t),
+            }
+        )
+    out = pd.concat([table.reset_index(drop=True), pd.DataFrame(rows)], axis=1)
+    out["height_m"] = out["release_height_mm"] / 1000.0
+    out["hours"] = out["elapsed_min"] / 60.0
+    sigma = noise_sd(out, drop_model.COMPONENTS)
+    return DropObservations(
+        "tracks",
+        out,
+        sigma,
+        drop_model.COMPONENTS,
+        f"{len(out)} tracked drops ({trials_path.name}, {tracks_path.name})",
+    )
+
+
+def noise_sd(table: pd.DataFrame, components, by: str = "release_height_mm") -> dict[str, float]:
+    """Pooled within-height sd of each component (replicate scatter: tracking noise and
+    specimen-to-specimen spread), the noise the residual statistics are calibrated on."""
+    out = {}
+    for c in components:
+        groups = [g[c].to_numpy(float) for _, g in table.groupby(by) if len(g) > 1]
+        dof = sum(len(g) - 1 for g in groups)
+        if dof < 2:
+            raise PotatodemError(
+                "the drop trials need at least two drops at some release height to "
+                "estimate the recording noise"
+            )
+        ss = sum(float(((g - g.mean()) ** 2).sum()) for g in groups)
+        out[c] = max(np.sqrt(ss / dof), 1e-6)
+    return out
+
+
+def _summary(dataset) -> DropObservations:
+    rec = dataset.recording("drop")
+    summary = rec.summary(["release_height_mm"], ["rebound_height_mm"])
+    table = summary.rename(
+        columns={"rebound_height_mm_mean": "rebound_mm", "rebound_height_mm_sd": "rebound_sd_mm"}
+    ).copy()
+    if table["rebound_sd_mm"].isna().any() or len(table) < 2:
+        raise PotatodemError(
+            f"{rec.path}: the drop summary needs a sd and at least two release heights "
+            "for a diagnosis (or give tests.drop.trials and tests.drop.tracks)"
+        )
+    table["height_m"] = table["release_height_mm"] / 1000.0
+    table["rebound"] = table["rebound_mm"] / table["release_height_mm"]
+    table["rebound_sigma"] = (
+        table["rebound_sd_mm"] / np.sqrt(table["n"].astype(float)) / table["release_height_mm"]
+    )
+    table["hours"] = 0.0
+    return DropObservations(
+        "summary",
+        table,
+        {},
+        ("rebound",),
+        f"summary rows of {rec.path.name} (mean rebound height per release height)",
+    )

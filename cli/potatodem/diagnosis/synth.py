@@ -1,0 +1,312 @@
+"""Synthetic drop recordings with one concealed effect, from real LIGGGHTS runs.
+
+Each trial of a case is its own LIGGGHTS drop run: the specimen's own contact parameter
+(the case's reference plus a specimen-to-specimen spread), from its true release height,
+under the hidden effect when it is a contact effect (``hertz/stiffness`` for
+speed-dependent restitution). The run's centre-of-mass track is then filmed: sampled at
+the camera's frame rate with timing jitter and tracking noise, through the hidden set-up or
+measurement effect (a height datum, a camera scale, a time base, a drift over the session).
+
+The dataset written is complete (the source dataset with its drop recording replaced by
+the case's trials, tracks and summary rows); the answer key goes to ``answer.json`` beside
+it, which ``diagnose`` never reads. A case is concealed when the conventional calibration
+(one restitution fitted to the mean rebound height per release height) still matches every
+mean within the campaign's replicate sd: the generator checks this and refuses a case where it does not hold.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from potatodem import engine
+from potatodem.campaign import write_json_atomic, write_text_atomic
+from potatodem.diagnosis import drop_model
+from potatodem.errors import PotatodemError
+
+E_REFERENCE = 0.78  # hertz restitution of the synthetic specimens (apparent about 0.70)
+LOG_GAMMAN_REFERENCE = 4.6  # hertz/stiffness damping of the speed-dependent case
+
+
+@dataclass(frozen=True)
+class DropCase:
+    """One synthetic drop campaign: the protocol, the noise and the hidden effect."""
+
+    id: str
+    effect: str | None  # catalogue id, None for a null case
+    truth: dict = field(default_factory=dict)  # the hidden effect's parameters
+    heights_mm: tuple[float, ...] = (100.0, 250.0, 400.0, 550.0, 700.0, 850.0, 1000.0)
+    trials_per_height: int = 4
+    fps: float = 250.0
+    tracking_mm: float = 0.3  # sd of the centroid's vertical position per frame
+    jitter_s: float = 1e-4  # sd of the frame timing
+    spread: float = 0.008  # specimen sd of the contact parameter (restitution units)
+    minutes_per_trial: float = 3.0
+    note: str = ""
+
+    @property
+    def expected_verdict(self) -> str:
+        if self.effect is None:
+            return "no-evidence"
+        from potatodem.diagnosis.catalogue import get_effect
+
+        return "missing-physics" if get_effect(self.effect).kind == "contact" else "measurement-issue"
+
+
+CASES: dict[str, DropCase] = {
+    c.id: c
+    for c in (
+        DropCase(
+            "drop-speed-restitution",
+            "speed-dependent-restitution",
+            {"theta": LOG_GAMMAN_REFERENCE},
+            spread=0.01,
+            note="viscoelastic Hertz damping: restitution falls with impact speed",
+        ),
+        DropCase(
+            "drop-camera-scale",
+            "camera-scale",
+            {"scale_factor": 1.03},
+            note="the camera's pixel scale 3 % large",
+        ),
+        DropCase(
+            "drop-frame-rate",
+            "frame-rate",
+            {"time_scale_factor": 1.012},
+            note="the camera's true frame interval 1.2 % shorter than its nominal one",
+        ),
+        DropCase(
+            "drop-height-datum",
+            "height-datum",
+            {"datum_offset": -0.006},
+            heights_mm=(300.0, 450.0, 600.0, 750.0, 900.0),
+            trials_per_height=5,
+            note="release heights read 6 mm high (stand zeroed on the wrong mark)",
+        ),
+        DropCase(
+            "drop-session-drift",
+            "session-drift",
+            {"drift": -0.06},
+            note="restitution falls by 0.06 per hour as the cut tubers wilt",
+        ),
+        DropCase("drop-null", None, note="nothing hidden"),
+        DropCase(
+            "drop-null-coarse",
+            None,
+            fps=125.0,
+            trials_per_height=3,
+            tracking_mm=0.5,
+            note="nothing hidden; a slower camera, fewer drops, noisier tracking",
+        ),
+    )
+}
+SMOKE_CASES = ("drop-frame-rate", "drop-null")
+
+
+def get_case(case_id: str) -> DropCase:
+    if case_id not in CASES:
+        raise PotatodemError(f"no synthetic case {case_id!r}; cases: {', '.join(CASES)}")
+    return CASES[case_id]
+
+
+def _trial_plan(case: DropCase, rng) -> pd.DataFrame:
+    heights = np.repeat(np.asarray(case.heights_mm, float), case.trials_per_height)
+    order = rng.permutation(len(heights))
+    table = pd.DataFrame(
+        {
+            "trial_id": [f"T{i + 1:03d}" for i in range(len(heights))],
+            "order": order + 1,
+            "elapsed_min": order * case.minutes_per_trial,
+            "release_height_mm": heights,
+            "face": "skin",
+            "mass_g": np.round(rng.normal(45.0, 4.0, len(heights)), 1),
+        }
+    )
+    return table.sort_values("order").reset_index(drop=True)
+
+
+def film(t_sim, z_sim, case: DropCase, rng, scale: float = 1.0, time_scale: float = 1.0):
+    """The camera's view of a simulated track: frames at the nominal rate over the true time
+    base (``time_scale`` = nominal over actual frame interval), scaled, with noise."""
+    t0 = t_sim - t_sim[0]
+    nominal = 1.0 / case.fps
+    actual = nominal / time_scale
+    n = int(t0[-1] / actual)
+    phase = rng.uniform(0.0, actual)
+    t_true = phase + actual * np.arange(n) + rng.normal(0.0, case.jitter_s, n)
+    keep = (t_true >= 0) & (t_true <= t0[-1])
+    t_true = t_true[keep]
+    frames = np.arange(n)[keep]
+    z = np.interp(t_true, t0, z_sim) + rng.normal(0.0, case.tracking_mm / 1000.0, len(t_true))
+    return frames * nominal, scale * z
+
+
+def generate(case: DropCase, rig, out_dir: Path, seed: int = 0, report=lambda line: None):
+    """Write the case's dataset (``out_dir/dataset``) and answer key (``out_dir/answer.json``)."""
+    rng = np.random.default_rng([seed, sum(map(ord, case.id))])
+    plan = _trial_plan(case, rng)
+    truth = dict(case.truth)
+    model = drop_model.STIFFNESS if case.effect == "speed-dependent-restitution" else drop_model.BASE
+    theta_ref = truth.get("theta", E_REFERENCE)
+    hours = plan["elapsed_min"].to_numpy() / 60.0
+    drift = truth.get("drift", 0.0) * (hours - hours.mean())
+    spread = case.spread if model is drop_model.BASE else case.spread * 2.0
+    thetas = theta_ref + drift + rng.normal(0.0, spread, len(plan))
+    datum = truth.get("datum_offset", 0.0)
+    specs = [
+        rig.spec(model, th, h / 1000.0 + datum, label=f"synth {case.id} {tid}")
+        for th, h, tid in zip(thetas, plan["release_height_mm"], plan["trial_id"], strict=True)
+    ]
+    report(f"synth {case.id}: {len(specs)} LIGGGHTS drops ({model.describe(theta_ref)})")
+    outcomes = rig.run(specs)
+    rows = []
+    for tid, outcome in zip(plan["trial_id"], outcomes, strict=True):
+        track = engine.parse_print(outcome.run_dir / "track.txt")
+        t, z = film(
+            track["t_s"].to_numpy(),
+            track["z_m"].to_numpy(),
+            case,
+            rng,
+            scale=truth.get("scale_factor", 1.0),
+            time_scale=truth.get("time_scale_factor", 1.0),
+        )
+        rows.append(pd.DataFrame({"trial_id": tid, "t_s": t, "z_mm": z * 1000.0}))
+    tracks = pd.concat(rows, ignore_index=True)
+    dataset_dir = write_dataset(case, rig.dataset, plan, tracks, out_dir / "dataset")
+    from potatodem.datasets import load_dataset
+    from potatodem.diagnosis.recordings import load_drop
+
+    written = load_dataset(dataset_dir)
+    observed = load_drop(written)
+    concealment = check_concealed(rig, observed)
+    answer = {
+        "case": case.id,
+        "effect": case.effect,
+        "kind": None if case.effect is None else case.expected_verdict,
+        "expected_verdict": case.expected_verdict,
+        "truth": truth,
+        "seed": seed,
+        "protocol": {k: v for k, v in asdict(case).items() if k not in ("truth",)},
+        "specimen_theta": [float(v) for v in thetas],
+        "contact_model": model.id,
+        "runs": [o.run_dir.name for o in outcomes],
+        "concealment": concealment,
+    }
+    if not concealment["concealed"]:
+        shutil.rmtree(dataset_dir, ignore_errors=True)
+        raise PotatodemError(
+            f"synth {case.id}: not concealed — the conventional calibration misses the mean "
+            f"rebound at {concealment['worst_height_mm']:g} mm by "
+            f"{concealment['worst_sd']:.2f} sd (refused; choose a smaller effect)"
+        )
+    write_json_atomic(out_dir / "answer.json", answer)
+    return dataset_dir, answer
+
+
+def check_concealed(rig, observed) -> dict:
+    """Fit one restitution to the mean rebound height per release height (the conventional
+    calibration) and compare every mean with its sd."""
+    table = observed.table
+    heights = np.sort(table["height_m"].unique())
+    grid = rig.grid(drop_model.BASE, heights)
+    means = table.groupby("height_m")["rebound_mm"].agg(["mean", "std", "count"])
+    h = means.index.to_numpy(float)
+    # the campaign's replicate sd: pooled relative scatter times each mean (a 4-5 drop
+    # sample sd alone scatters by a factor of two)
+    dof = (means["count"] - 1).to_numpy(float)
+    relative = np.sqrt(np.sum(dof * (means["std"] / means["mean"]).to_numpy() ** 2) / dof.sum())
+    sd = relative * means["mean"].to_numpy()
+    target = means["mean"].to_numpy() / (h * 1000.0)
+    weight = np.sqrt(means["count"].to_numpy()) / (sd / (h * 1000.0))
+    thetas = np.linspace(*grid.bounds, 400)
+    cost = [np.sum(((grid.at("rebound", h, th) - target) * weight) ** 2) for th in thetas]
+    best = float(thetas[int(np.argmin(cost))])
+    pred_mm = grid.at("rebound", h, best) * h * 1000.0
+    off_sd = np.abs(pred_mm - means["mean"].to_numpy()) / sd
+    worst = int(np.argmax(off_sd))
+    return {
+        "conventional_restitution": best,
+        "heights_mm": [float(x * 1000) for x in h],
+        "mean_rebound_mm": [float(x) for x in means["mean"]],
+        "sd_mm": [float(x) for x in sd],
+        "predicted_mm": [float(x) for x in pred_mm],
+        "worst_height_mm": float(h[worst] * 1000),
+        "worst_sd": float(off_sd[worst]),
+        "concealed": bool(np.all(off_sd <= 1.0)),
+    }
+
+
+def write_dataset(case: DropCase, source, plan: pd.DataFrame, tracks, out: Path) -> Path:
+    """The source dataset with the drop test's recording replaced by the case's."""
+    if out.exists():
+        shutil.rmtree(out)
+    shutil.copytree(source.root, out, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
+    rec = out / "recordings"
+    header = (
+        f"# Synthetic drop campaign '{case.id}' (potatodem synth): LIGGGHTS drops filmed at "
+        f"{case.fps:g} fps\n"
+    )
+    write_text_atomic(rec / "drop_trials.csv", header + plan.to_csv(index=False))
+    write_text_atomic(
+        rec / "drop_tracks.csv",
+        header + tracks.to_csv(index=False, float_format="%.6g"),
+    )
+    # the summary rows a conventional analysis would report (rebound apex from the track)
+    from potatodem.diagnosis.tracks import track_observables
+
+    rebound = []
+    for tid in plan["trial_id"]:
+        frames = tracks[tracks["trial_id"] == tid]
+        obs = track_observables(frames["t_s"].to_numpy(), frames["z_mm"].to_numpy() / 1000.0)
+        rebound.append(obs["rebound_m"] * 1000.0)
+    summary = (
+        plan.assign(rebound_height_mm=rebound)
+        .groupby("release_height_mm")["rebound_height_mm"]
+        .agg(["mean", "std", "count"])
+        .reset_index()
+    )
+    lines = [
+        header.rstrip("\n"),
+        "release_height_mm,rebound_height_mm_mean,rebound_height_mm_sd,n",
+        *(
+            f"{r.release_height_mm:g},{r.mean:.2f},{r.std:.2f},{int(r.count)}"
+            for r in summary.itertuples()
+        ),
+    ]
+    write_text_atomic(rec / "drop.csv", "\n".join(lines) + "\n")
+    toml = (out / "dataset.toml").read_text()
+    mid = float(np.median(case.heights_mm))
+    toml = re.sub(r'(?m)^name = "[^"]*"', f'name = "synth-{case.id}"', toml, count=1)
+    toml = re.sub(
+        r"(?m)^calibration_height_mm = 350\b.*$", f"calibration_height_mm = {mid:g}", toml, count=1
+    )
+    toml = re.sub(r"(?m)^camera_fps = .*$", f"camera_fps = {case.fps:g}", toml, count=1)
+    toml = toml.replace(
+        'recording = "recordings/drop.csv"\n',
+        'recording = "recordings/drop.csv"\n'
+        'trials = "recordings/drop_trials.csv"\n'
+        'tracks = "recordings/drop_tracks.csv"\n',
+        1,
+    )
+    write_text_atomic(out / "dataset.toml", toml)
+    return out
+
+
+def describe(case: DropCase) -> str:
+    hidden = (
+        "nothing hidden"
+        if case.effect is None
+        else f"{case.effect} ({', '.join(f'{k}={v:g}' for k, v in case.truth.items())})"
+    )
+    n = len(case.heights_mm) * case.trials_per_height
+    return (
+        f"{case.id}: {hidden}; {n} drops from "
+        f"{', '.join(f'{h:g}' for h in case.heights_mm)} mm at {case.fps:g} fps, "
+        f"tracking sd {case.tracking_mm:g} mm; {case.note}"
+    ).replace("; ;", ";")
+
