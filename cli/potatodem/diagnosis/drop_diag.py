@@ -44,6 +44,14 @@ EXTRA = {
 }
 CONTACT = {"speed-dependent-restitution": drop_model.STIFFNESS}
 CANDIDATES = tuple(CONTACT) + tuple(EXTRA)
+# the components each candidate changes: its held-out gain is measured on them
+AFFECTS = {
+    "speed-dependent-restitution": ("ratio", "rebound"),
+    "height-datum": ("ratio", "speed", "drop", "rebound"),
+    "camera-scale": ("speed", "acceleration", "drop", "rebound"),
+    "frame-rate": ("speed", "acceleration"),
+    "session-drift": ("ratio", "rebound"),
+}
 # catalogue parameter holding each extra's range
 CATALOGUE_PARAMETER = {
     "datum_offset": "datum_offset",
@@ -383,14 +391,28 @@ class Problem:
         held = self.obs.table["release_height_mm"].isin(out_h).to_numpy()
         return np.flatnonzero(~held), np.flatnonzero(held), [float(h) for h in out_h]
 
-    def heldout(self, effects) -> dict:
+    def heldout(self, effects, components=None) -> dict:
+        """Fit on the lower release heights, predict the held-out highest ones: the RMS of
+        the standardised residuals over ``components`` (default: all) and the RMS rebound
+        error in mm."""
         train, test, _ = self.split()
         data = self._data()
         f = self.fit(effects, rows=train)
-        r, pred = self._residuals(effects, f.x, data, test)
+        _, pred = self._residuals(effects, f.x, data, test)
+        used = [c for c in (components or self.obs.components) if c in self.obs.components]
+        z = []
+        for c in used:
+            s = self.sigma(c)
+            s = s[test] if not np.isscalar(s) else s
+            z.append((data[c][test] - pred[c]) / s)
+        z = np.concatenate(z)
         table = self.obs.table.iloc[test]
         mm = (data["rebound"][test] - pred["rebound"]) * table["release_height_mm"].to_numpy()
-        return {"rms_z": float(np.sqrt(np.mean(r**2))), "rebound_mm": float(np.sqrt(np.mean(mm**2)))}
+        return {
+            "rms_z": float(np.sqrt(np.mean(z**2))),
+            "rebound_mm": float(np.sqrt(np.mean(mm**2))),
+            "components": used,
+        }
 
     # ------------------------------------------------------------------ detectability
     def smallest_detectable(self, base: Fit, effect: str) -> float | None:
@@ -452,8 +474,8 @@ def select(problem: Problem, report=lambda line: None) -> dict:
             effects = (*current.effects, cand)
             f = problem.fit(effects)
             delta = current.bic - f.bic
-            before = problem.heldout(current.effects)
-            after = problem.heldout(effects)
+            before = problem.heldout(current.effects, AFFECTS[cand])
+            after = problem.heldout(effects, AFFECTS[cand])
             improvement = 1.0 - after["rms_z"] / before["rms_z"] if before["rms_z"] > 0 else 0.0
             grid, names = problem.structure(effects)
             new = [n for n in names if n not in problem.structure(current.effects)[1]] or [

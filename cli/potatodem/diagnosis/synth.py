@@ -9,7 +9,8 @@ measurement effect (a height datum, a camera scale, a time base, a drift over th
 
 The dataset written is complete (the source dataset with its drop recording replaced by
 the case's trials, tracks and summary rows); the answer key goes to ``answer.json`` beside
-it, which ``diagnose`` never reads. A case is concealed when the conventional calibration
+it, which ``diagnose`` never reads. A case (with an effect; a null case has nothing to
+conceal, its check is only reported) is concealed when the conventional calibration
 (one restitution fitted to the mean rebound height per release height) still matches every
 mean within the campaign's replicate sd: the generator checks this and refuses a case where it does not hold.
 """
@@ -30,7 +31,7 @@ from potatodem.diagnosis import drop_model
 from potatodem.errors import PotatodemError
 
 E_REFERENCE = 0.78  # hertz restitution of the synthetic specimens (apparent about 0.70)
-LOG_GAMMAN_REFERENCE = 4.6  # hertz/stiffness damping of the speed-dependent case
+LOG_GAMMAN_REFERENCE = 4.5  # hertz/stiffness damping of the speed-dependent case
 
 
 @dataclass(frozen=True)
@@ -40,8 +41,8 @@ class DropCase:
     id: str
     effect: str | None  # catalogue id, None for a null case
     truth: dict = field(default_factory=dict)  # the hidden effect's parameters
-    heights_mm: tuple[float, ...] = (100.0, 250.0, 400.0, 550.0, 700.0, 850.0, 1000.0)
-    trials_per_height: int = 4
+    heights_mm: tuple[float, ...] = (100.0, 325.0, 550.0, 775.0, 1000.0)
+    trials_per_height: int = 6
     fps: float = 250.0
     tracking_mm: float = 0.3  # sd of the centroid's vertical position per frame
     jitter_s: float = 1e-4  # sd of the frame timing
@@ -85,7 +86,7 @@ CASES: dict[str, DropCase] = {
             "height-datum",
             {"datum_offset": -0.006},
             heights_mm=(300.0, 450.0, 600.0, 750.0, 900.0),
-            trials_per_height=5,
+            trials_per_height=6,
             note="release heights read 6 mm high (stand zeroed on the wrong mark)",
         ),
         DropCase(
@@ -99,7 +100,7 @@ CASES: dict[str, DropCase] = {
             "drop-null-coarse",
             None,
             fps=125.0,
-            trials_per_height=3,
+            trials_per_height=4,
             tracking_mm=0.5,
             note="nothing hidden; a slower camera, fewer drops, noisier tracking",
         ),
@@ -197,7 +198,7 @@ def generate(case: DropCase, rig, out_dir: Path, seed: int = 0, report=lambda li
         "runs": [o.run_dir.name for o in outcomes],
         "concealment": concealment,
     }
-    if not concealment["concealed"]:
+    if case.effect is not None and not concealment["concealed"]:
         shutil.rmtree(dataset_dir, ignore_errors=True)
         raise PotatodemError(
             f"synth {case.id}: not concealed — the conventional calibration misses the mean "

@@ -1,0 +1,172 @@
+"""Blind scoring of ``potatodem diagnose`` on synthetic drop campaigns with a concealed
+effect (and null cases with nothing hidden).
+
+For every case and seed: ``potatodem synth`` writes the dataset from LIGGGHTS drops (its
+answer key beside it), ``potatodem diagnose`` runs on the dataset alone, and the score
+compares the two: the right effect ranked first, accepted, its parameter recovered within
+the reported 95 % interval, the held-out heights predicted better; on a null case, any
+accepted effect is a false acceptance. Prints the score table and the cost; writes
+``score.json`` in ``--out``.
+
+    python benchmarks/concealed/run.py --seeds 0 1 2 --preset quick
+    python benchmarks/concealed/run.py --cases drop-frame-rate drop-null --seeds 0 --preset smoke
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "cli"))
+
+from potatodem.campaign import RunStore, write_json_atomic  # noqa: E402
+from potatodem.datasets import load_dataset  # noqa: E402
+from potatodem.diagnosis import drop_model, synth  # noqa: E402
+from potatodem.diagnosis.diagnose import diagnose_dataset  # noqa: E402
+from potatodem.errors import PotatodemError  # noqa: E402
+from potatodem.presets import get_preset  # noqa: E402
+
+
+def score(answer: dict, result: dict) -> dict:
+    effect = answer["effect"]
+    cands = result["candidates"]
+    ranked = [c["id"] for c in sorted(cands, key=lambda c: -c["delta_bic"])]
+    accepted = result["accepted"]
+    out = {
+        "case": answer["case"],
+        "seed": answer["seed"],
+        "verdict": result["verdict"],
+        "expected_verdict": answer["expected_verdict"],
+        "accepted": accepted,
+    }
+    if effect is None:
+        out.update({"false_acceptance": bool(accepted), "correct": not accepted})
+        return out
+    cand = next((c for c in cands if c["id"] == effect), None)
+    recovered = None
+    if cand is not None:
+        recovered = True
+        for name, truth in answer["truth"].items():
+            p = cand["parameters"].get(name)
+            if p is None:
+                recovered = False
+                continue
+            lo, hi = p["interval_95"]
+            recovered &= lo is not None and hi is not None and lo <= truth <= hi
+    out.update(
+        {
+            "ranked_first": bool(ranked and ranked[0] == effect),
+            "accepted_right": effect in accepted,
+            "first_accepted_right": bool(accepted and accepted[0] == effect),
+            "recovered": recovered,
+            "heldout_improvement": None if cand is None else cand["heldout_improvement"],
+            "delta_bic": None if cand is None else cand["delta_bic"],
+            "extra_accepted": [a for a in accepted if a != effect],
+        }
+    )
+    out["correct"] = bool(out["ranked_first"] and out["first_accepted_right"])
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cases", nargs="*", default=list(synth.CASES))
+    ap.add_argument("--seeds", nargs="*", type=int, default=[0, 1, 2])
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--bootstrap", type=int, default=499)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--runs", type=Path, default=ROOT / "potatodem-results" / "runs")
+    ap.add_argument("--out", type=Path, default=ROOT / "potatodem-results" / "concealed")
+    args = ap.parse_args(argv)
+
+    preset = get_preset(args.preset)
+    store = RunStore(args.runs)
+    base = load_dataset("dutch15")
+    rig = drop_model.DropRig(base, preset, store, args.workers)
+    rows = []
+    started = time.perf_counter()
+    for case_id in args.cases:
+        case = synth.get_case(case_id)
+        for seed in args.seeds:
+            folder = args.out / args.preset / f"{case_id}-{seed}"
+            t0 = time.perf_counter()
+            try:
+                dataset_dir, answer = synth.generate(case, rig, folder, seed)
+            except PotatodemError as exc:
+                rows.append({"case": case_id, "seed": seed, "refused": str(exc)})
+                print(f"{case_id} seed {seed}: refused: {exc}", flush=True)
+                continue
+            t1 = time.perf_counter()
+            result = diagnose_dataset(
+                load_dataset(dataset_dir),
+                preset,
+                store,
+                folder / "diagnosis",
+                workers=args.workers,
+                bootstrap=args.bootstrap,
+                seed=seed,
+            )
+            row = score(answer, result)
+            row.update({"synth_s": t1 - t0, "diagnose_s": time.perf_counter() - t1})
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    total = time.perf_counter() - started
+    write_json_atomic(args.out / args.preset / "score.json", {"rows": rows, "wall_s": total})
+    print()
+    print(table(rows, args.preset, total))
+    return 0
+
+
+def table(rows, preset: str, total_s: float) -> str:
+    lines = [
+        f"concealed-effect benchmark, preset {preset}: {len(rows)} case-seeds, "
+        f"{total_s / 60:.1f} min wall",
+        f"{'case':26} {'seeds':>5} {'first':>6} {'accepted':>9} {'recovered':>9} "
+        f"{'held-out':>9} {'false acc.':>10} {'cost s':>7}",
+    ]
+    by_case: dict[str, list] = {}
+    for r in rows:
+        by_case.setdefault(r["case"], []).append(r)
+    concealed_ok = concealed_n = null_false = null_n = 0
+    for case_id, rs in by_case.items():
+        done = [r for r in rs if "refused" not in r]
+        refused = len(rs) - len(done)
+        cost = sum(r["synth_s"] + r["diagnose_s"] for r in done) / max(1, len(done))
+        if synth.get_case(case_id).effect is None:
+            fa = sum(r["false_acceptance"] for r in done)
+            null_false += fa
+            null_n += len(done)
+            lines.append(
+                f"{case_id:26} {len(done):>5} {'':>6} {'':>9} {'':>9} {'':>9} "
+                f"{fa:>4}/{len(done):<5} {cost:>7.0f}"
+                + (f"  ({refused} refused)" if refused else "")
+            )
+            continue
+        first = sum(r["ranked_first"] for r in done)
+        acc = sum(r["first_accepted_right"] for r in done)
+        rec = sum(bool(r["recovered"]) for r in done)
+        held = [r["heldout_improvement"] for r in done if r["heldout_improvement"] is not None]
+        concealed_ok += sum(r["correct"] for r in done)
+        concealed_n += len(done)
+        mean_held = sum(held) / len(held) if held else float("nan")
+        lines.append(
+            f"{case_id:26} {len(done):>5} {first:>3}/{len(done):<2} {acc:>5}/{len(done):<3} "
+            f"{rec:>5}/{len(done):<3} {mean_held:>+8.0%} {'':>10} {cost:>7.0f}"
+            + (f"  ({refused} refused)" if refused else "")
+        )
+    if concealed_n:
+        lines.append(
+            f"concealed: right effect first and accepted in {concealed_ok}/{concealed_n} "
+            f"({concealed_ok / concealed_n:.0%}; goal >= 90 %)"
+        )
+    if null_n:
+        lines.append(f"null: {null_false}/{null_n} case-seeds with an accepted effect (goal 0)")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

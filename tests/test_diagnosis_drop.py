@@ -1,0 +1,200 @@
+"""The drop diagnosis without LIGGGHTS: track observables under scale and time-base errors,
+the grid's interpolation and transforms, and the locate/select machinery on grids with a
+known structure (a restitution that does or does not depend on impact speed)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from potatodem.diagnosis import drop_diag, drop_model
+from potatodem.diagnosis.recordings import DropObservations, noise_sd
+from potatodem.diagnosis.tracks import G, track_observables
+
+HEIGHTS = np.array([0.1, 0.25, 0.4, 0.55, 0.7, 0.85, 1.0])
+
+
+def drop_track(h0=0.4, e=0.7, fps=250.0, datum=0.02, scale=1.0, time_scale=1.0, noise=0.0,
+               seed=0):  # fmt: skip
+    """A body released from rest h0 above its contact datum, one bounce with ratio e, the
+    next flight whole; filmed at fps through a scale and a time base."""
+    rng = np.random.default_rng(seed)
+    t_fall = np.sqrt(2 * h0 / G)
+    v_out = e * G * t_fall
+    t_rise = 2 * v_out / G
+    t_end = t_fall + t_rise + 0.05
+    frames = np.arange(int(t_end * fps * time_scale))
+    t_true = frames / (fps * time_scale)
+    z = np.where(
+        t_true < t_fall,
+        datum + h0 - 0.5 * G * t_true**2,
+        datum + v_out * (t_true - t_fall) - 0.5 * G * (t_true - t_fall) ** 2,
+    )
+    z = np.where(t_true > t_fall + t_rise, datum - 0.001, z)
+    z = z + rng.normal(0, noise, z.size)
+    return frames / fps, scale * z
+
+
+def test_track_observables_exact_on_a_clean_track():
+    t, z = drop_track(h0=0.4, e=0.7)
+    obs = track_observables(t, z)
+    assert obs["ratio"] == pytest.approx(0.7, abs=1e-3)
+    assert obs["acceleration_m_s2"] == pytest.approx(G, rel=1e-3)
+    assert obs["drop_m"] == pytest.approx(0.4, rel=2e-3)
+    assert obs["rebound_m"] == pytest.approx(0.4 * 0.49, rel=5e-3)
+    assert obs["impact_speed_m_s"] == pytest.approx(np.sqrt(2 * G * 0.4), rel=2e-3)
+
+
+@pytest.mark.parametrize("scale,time_scale", [(1.03, 1.0), (1.0, 1.012), (0.97, 0.99)])
+def test_scale_and_time_base_show_as_documented(scale, time_scale):
+    """Heights x s, speeds x s/f, acceleration x s/f^2, the ratio unchanged (0.1 mm
+    tracking noise, the same noise on both tracks)."""
+    ref = track_observables(*drop_track(noise=1e-4))
+    obs = track_observables(*drop_track(scale=scale, time_scale=time_scale, noise=1e-4))
+    assert obs["ratio"] == pytest.approx(ref["ratio"], abs=2e-3)
+    assert obs["drop_m"] / ref["drop_m"] == pytest.approx(scale, rel=2e-3)
+    assert obs["rebound_m"] / ref["rebound_m"] == pytest.approx(scale, rel=5e-3)
+    assert obs["acceleration_m_s2"] / ref["acceleration_m_s2"] == pytest.approx(
+        scale / time_scale**2, rel=2e-3
+    )
+    assert obs["impact_speed_m_s"] / ref["impact_speed_m_s"] == pytest.approx(
+        scale / time_scale, rel=3e-3
+    )
+
+
+def _grid(model, ratio_of):
+    """A grid whose ratio is ratio_of(theta, h); the other components as a point body."""
+    theta = np.array(model.grid)
+    th, h = np.meshgrid(theta, HEIGHTS, indexing="ij")
+    ratio = ratio_of(th, h)
+    values = {
+        "ratio": ratio,
+        "speed": 1.0 + 0.0005 / h,
+        "acceleration": np.ones_like(h),
+        "drop": 1.0 + 0.003 / h,
+        "rebound": ratio**2 * (1.0 + 0.003 / h),
+    }
+    return drop_model.Grid(model, HEIGHTS, theta, values)
+
+
+def base_ratio(e, h):
+    return e - 0.05 * h  # a clump's apparent ratio falls a little with height
+
+
+def stiff_ratio(log_g, h):
+    return 1.0 - (log_g - 3.9) * 0.5 * np.sqrt(h)  # falls faster with impact speed
+
+
+GRIDS = {
+    drop_model.BASE.id: _grid(drop_model.BASE, base_ratio),
+    drop_model.STIFFNESS.id: _grid(drop_model.STIFFNESS, stiff_ratio),
+}
+
+
+def test_grid_interpolates_exactly_at_its_nodes_and_smoothly_between():
+    g = GRIDS[drop_model.BASE.id]
+    assert g.at("ratio", [0.4], [0.74])[0] == pytest.approx(0.74 - 0.02, abs=1e-9)
+    assert g.at("ratio", [0.47], [0.765])[0] == pytest.approx(0.765 - 0.0235, abs=1e-6)
+
+
+def test_predict_applies_the_set_up_and_measurement_transforms():
+    g = GRIDS[drop_model.BASE.id]
+    h, hours = np.array([0.4]), np.array([0.0])
+    ref = drop_model.predict(g, {"theta": 0.8}, h, hours)
+    s = drop_model.predict(g, {"theta": 0.8, "scale_factor": 1.03}, h, hours)
+    f = drop_model.predict(g, {"theta": 0.8, "time_scale_factor": 1.01}, h, hours)
+    d = drop_model.predict(g, {"theta": 0.8, "datum_offset": -0.01}, h, hours)
+    assert s["ratio"] == pytest.approx(ref["ratio"])
+    assert s["drop"] / ref["drop"] == pytest.approx(1.03)
+    assert s["acceleration"] / ref["acceleration"] == pytest.approx(1.03)
+    assert f["speed"] / ref["speed"] == pytest.approx(1 / 1.01)
+    assert f["acceleration"] == pytest.approx(1 / 1.01**2)
+    assert f["drop"] == pytest.approx(ref["drop"])
+    # a datum 10 mm high: the true drop is 390 mm, read against 400
+    assert d["drop"][0] == pytest.approx((1 + 0.003 / 0.39) * 0.39 / 0.4, rel=1e-4)
+    drift = drop_model.predict(g, {"theta": 0.8, "drift": -0.06}, np.array([0.4, 0.4]),
+                               np.array([0.0, 1.0]))  # fmt: skip
+    assert drift["ratio"][0] - drift["ratio"][1] == pytest.approx(0.06, abs=1e-9)
+
+
+def observations(truth_grid, params, seed=0, per_height=4, sd=None):
+    """Trials from a known grid with Gaussian noise, as the tracks level."""
+    rng = np.random.default_rng(seed)
+    h = np.repeat(HEIGHTS, per_height)
+    order = rng.permutation(len(h))
+    hours = order * 3 / 60.0
+    pred = drop_model.predict(truth_grid, {**params, "hours_ref": hours.mean()}, h, hours)
+    sd = sd or {"ratio": 0.008, "speed": 0.001, "acceleration": 0.002, "drop": 0.0005,
+                "rebound": 0.012}  # fmt: skip
+    table = pd.DataFrame(
+        {
+            "release_height_mm": h * 1000,
+            "height_m": h,
+            "hours": hours,
+            "face": "skin",
+            "mass_g": rng.normal(45, 4, len(h)),
+        }
+    )
+    for c in drop_model.COMPONENTS:
+        table[c] = pred[c] + rng.normal(0, sd[c], len(h))
+    return DropObservations(
+        "tracks", table, noise_sd(table, drop_model.COMPONENTS), drop_model.COMPONENTS, "test"
+    )
+
+
+def run_select(obs, seed=0, bootstrap=99):
+    problem = drop_diag.Problem(obs, GRIDS, np.random.default_rng(seed), bootstrap=bootstrap)
+    return problem, drop_diag.select(problem)
+
+
+def test_null_recordings_accept_nothing():
+    obs = observations(GRIDS[drop_model.BASE.id], {"theta": 0.78}, seed=1)
+    _, sel = run_select(obs)
+    assert sel["accepted"] == []
+    assert not [m for m in sel["mismatches"] if m.get("significant")]
+    assert sel["smallest_detectable"]["frame-rate"] < 0.01
+
+
+def test_speed_dependent_restitution_is_located_and_accepted():
+    obs = observations(GRIDS[drop_model.STIFFNESS.id], {"theta": 4.3}, seed=2)
+    problem, sel = run_select(obs, bootstrap=199)  # p can reach 0.005: Holm over 5 views
+    assert sel["mismatches"], "the baseline should miss the speed trend"
+    assert sel["accepted"][0] == "speed-dependent-restitution"
+    top = sel["candidates"][0]
+    lo, hi = top["parameters"]["theta"]["interval_95"]
+    assert lo <= 4.3 <= hi
+    assert top["heldout_improvement"] >= drop_diag.GATE_HELDOUT
+
+
+@pytest.mark.parametrize(
+    "effect,params",
+    [
+        ("frame-rate", {"time_scale_factor": 1.012}),
+        ("camera-scale", {"scale_factor": 1.03}),
+        ("height-datum", {"datum_offset": -0.006}),
+        ("session-drift", {"drift": -0.06}),
+    ],
+)
+def test_set_up_and_measurement_effects_are_told_apart(effect, params):
+    obs = observations(GRIDS[drop_model.BASE.id], {"theta": 0.78, **params}, seed=3)
+    _, sel = run_select(obs)
+    assert sel["accepted"] and sel["accepted"][0] == effect, sel["candidates"][:2]
+    name, truth = next(iter(params.items()))
+    cand = next(c for c in sel["candidates"] if c["id"] == effect)
+    lo, hi = cand["parameters"][name]["interval_95"]
+    assert lo <= truth <= hi
+
+
+def test_summary_level_cannot_test_camera_effects():
+    table = pd.DataFrame(
+        {"release_height_mm": [300.0, 350.0, 400.0], "rebound_mm": [144.0, 175.0, 202.0]}
+    )
+    table["height_m"] = table["release_height_mm"] / 1000
+    table["rebound"] = table["rebound_mm"] / table["release_height_mm"]
+    table["rebound_sigma"] = [3.3 / 5**0.5 / 300, 4.8 / 5**0.5 / 350, 6.7 / 5**0.5 / 400]
+    table["hours"] = 0.0
+    obs = DropObservations("summary", table, {}, ("rebound",), "summary")
+    problem = drop_diag.Problem(obs, GRIDS, np.random.default_rng(0), bootstrap=49)
+    why = problem.applicable()
+    assert why["camera-scale"] and why["frame-rate"] and why["session-drift"]
+    assert why["height-datum"] is None and why["speed-dependent-restitution"] is None
