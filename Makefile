@@ -18,7 +18,7 @@ SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: setup liggghts browser demo test smoke lint format clean benchmark measure shapes \
 	calibrate-restitution calibrate-guide calibrate-friction calibrate-repose calibrate-all \
-	report validate-hopper
+	report validate-hopper diagnose benchmark-concealed
 
 setup: liggghts $(STAMP)
 
@@ -57,7 +57,7 @@ CAMPAIGN_OPTS := $(if $(WORKERS),--workers $(WORKERS)) $(if $(RUNS),--runs $(RUN
 
 # The main job on the bundled dataset: every stage in the order of the workflow.
 demo: setup measure shapes calibrate-restitution calibrate-guide calibrate-friction \
-	calibrate-repose report
+	calibrate-repose diagnose report
 	@echo "results: $(RESULTS)"
 
 # Batch stages (one run store: finished runs are reused by every stage and rerun). Stages
@@ -91,6 +91,16 @@ calibrate-all: calibrate-restitution calibrate-guide calibrate-friction calibrat
 # sweep; PRESET=quick runs a shortened protocol and says how).
 validate-hopper: setup
 	$(POTATODEM) validate hopper $(STAGE_OPTS) $(CAMPAIGN_OPTS)
+
+# Diagnosis of the drop recordings: $(RESULTS)/diagnose/diagnosis.json (about 30 s at quick).
+diagnose: setup
+	$(POTATODEM) diagnose $(DATASET) --preset $(PRESET) --out $(RESULTS) $(CAMPAIGN_OPTS)
+
+# Blind scoring of diagnose on the synthetic concealed-effect cases (about 25 min at quick).
+SEEDS ?= 0 1 2
+benchmark-concealed: setup
+	$(BIN)/python benchmarks/concealed/run.py --preset $(PRESET) --seeds $(SEEDS) \
+	  --out $(OUT)/concealed
 
 # One HTML file of every stage's results (images embedded): $(RESULTS)/report.html.
 report: setup

@@ -22,7 +22,7 @@ from potatodem.cli import (
     _stderr,
 )
 
-DIAGNOSIS_DIR = "diagnosis"
+DIAGNOSIS_DIR = "diagnose"
 
 
 @click.command("diagnose")
@@ -39,7 +39,7 @@ DIAGNOSIS_DIR = "diagnosis"
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
     help="Results folder [default: potatodem-results/<dataset>]; the diagnosis goes to "
-    "its diagnosis/ folder.",
+    "its diagnose/ folder.",
 )
 @click.option(
     "--bootstrap",

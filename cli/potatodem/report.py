@@ -105,7 +105,7 @@ STAGES = (
         "Validation on the vibratory hopper",
         "potatodem validate hopper --dataset {name}",
     ),
-    Stage("diagnose", RESULT, "Diagnosis", "potatodem diagnose {name}"),
+    Stage("diagnose", "diagnosis.json", "Diagnosis (drop test)", "potatodem diagnose {name}"),
 )
 STAGE = {s.key: s for s in STAGES}
 SHORT = {  # stage names for narrow columns
@@ -1516,6 +1516,53 @@ def generic_section(ctx: Context, sec: Section, loaded: Loaded) -> None:
     sec.headline = "done"
 
 
+@_guarded
+def diagnosis_section(ctx: Context, sec: Section, loaded: Loaded) -> None:
+    """The verdict, the plain-language statement, the located mismatches, the candidates
+    through the gate and the before/after residuals."""
+    data = loaded.data
+    sec.facts(
+        [
+            ("verdict", data.get("verdict")),
+            ("accepted", ", ".join(_list(data.get("accepted"))) or "none"),
+            ("baseline", dig(data, "baseline", "model")),
+            ("observations", dig(data, "observations", "source")),
+            ("preset", data.get("preset")),
+        ],
+        "Verdict",
+        highlight=True,
+    )
+    sec.text(data.get("statement"), "In plain words")
+    rows = [
+        [_text(m.get("view")) or "", num(m.get("statistic")), num(m.get("p_holm", m.get("p")))]
+        for m in _list(data.get("views"))
+    ]
+    sec.table(["residual view", "statistic", "p (Holm)"], rows, "Where the model misses")
+    rows = [
+        [
+            _text(c.get("id")) or "",
+            _text(c.get("kind")) or "",
+            num(c.get("delta_bic")),
+            pct(c.get("heldout_improvement"), 0),
+            "yes" if c.get("accepted") else "no",
+            _text(c.get("reason")) or "",
+        ]
+        for c in _list(data.get("candidates"))
+    ]
+    sec.table(
+        ["candidate", "kind", "ΔBIC", "held-out gain", "accepted", "gate"],
+        rows,
+        "Candidates",
+        note=f"gate: ΔBIC ≥ {num(dig(data, 'gate', 'delta_bic_min'))}, held-out gain ≥ "
+        f"{pct(dig(data, 'gate', 'heldout_improvement_min'), 0)}, interval inside the range "
+        "and excluding off, triggering views resolved",
+    )
+    sec.images(_images(loaded.folder, [("residuals.png", "residuals before and after")]))
+    sec.headline = f"{data.get('verdict')}" + (
+        f": {', '.join(_list(data.get('accepted')))}" if data.get("accepted") else ""
+    )
+
+
 # -- 6. material card and provenance -------------------------------------------------------
 
 
@@ -1746,7 +1793,7 @@ def collect(calibration_dir: Path) -> dict:
     if not routes:
         calibrations[-1].title = "Inter-tuber friction from the angle of repose"
     hopper = generic_section(ctx, "validate-hopper")
-    diagnosis = generic_section(ctx, "diagnose")
+    diagnosis = diagnosis_section(ctx, "diagnose")
     parts = [
         {
             "number": 1,

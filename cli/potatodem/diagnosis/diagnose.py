@@ -143,7 +143,13 @@ def residual_plot(problem, selection, path: Path) -> Path:
         ax.axhline(0, color="0.6", lw=0.8)
         ax.scatter(x + jitter, base.z[c], s=12, color="0.55", label="baseline")
         if selection["accepted"]:
-            ax.scatter(x - jitter, final.z[c], s=12, color="tab:red", label="+ " + ", ".join(selection["accepted"]))
+            ax.scatter(
+                x - jitter,
+                final.z[c],
+                s=12,
+                color="tab:red",
+                label="+ " + ", ".join(selection["accepted"]),
+            )
         ax.set_title(drop_model.COMPONENT_LABELS[c], fontsize=8)
         ax.set_xlabel("release height (mm)", fontsize=8)
         ax.tick_params(labelsize=7)
@@ -204,8 +210,12 @@ def diagnose_dataset(
             "n": base.n,
             "bic": base.bic,
         },
-        "final": {"effects": list(selection["final"].effects), "fit": selection["final"].params(),
-                  "chi2": selection["final"].chi2, "bic": selection["final"].bic},
+        "final": {
+            "effects": list(selection["final"].effects),
+            "fit": selection["final"].params(),
+            "chi2": selection["final"].chi2,
+            "bic": selection["final"].bic,
+        },
         "gate": {
             "delta_bic_min": drop_diag.GATE_BIC,
             "heldout_improvement_min": drop_diag.GATE_HELDOUT,
@@ -220,9 +230,15 @@ def diagnose_dataset(
             "noise_sd": obs.sigma,
             "trials": int(len(obs.table)),
         },
-        "grids": {k: {"parameter": g.model.parameter, "values": [float(v) for v in g.theta],
-                      "heights_mm": [float(h * 1000) for h in g.heights_m], "runs": g.runs}
-                  for k, g in grids.items()},
+        "grids": {
+            k: {
+                "parameter": g.model.parameter,
+                "values": [float(v) for v in g.theta],
+                "heights_mm": [float(h * 1000) for h in g.heights_m],
+                "runs": g.runs,
+            }
+            for k, g in grids.items()
+        },
         "dataset": dataset.name,
         "preset": preset.name,
         "files": {"plot": plot.name, "statement": "diagnosis.txt"},

@@ -125,7 +125,10 @@ class Problem:
         for c in CANDIDATES:
             why = None
             if c in ("camera-scale", "frame-rate") and not tracks:
-                why = "needs camera tracks (tests.drop.tracks): heights alone cannot tell it from a restitution change"
+                why = (
+                    "needs camera tracks (tests.drop.tracks): heights alone cannot tell it "
+                    "from a restitution change"
+                )
             if c == "session-drift" and (not tracks or table["hours"].nunique() < 3):
                 why = "needs each drop's time in the session (elapsed_min in tests.drop.trials)"
             if c in CONTACT and table["height_m"].nunique() < 3:
@@ -319,7 +322,9 @@ class Problem:
             view = (
                 f"residuals vs {k[0]} ({what})"
                 if k[0] not in ("level", "all conditions")
-                else f"residual {k[1]} level" if k[0] == "level" else "goodness of fit"
+                else f"residual {k[1]} level"
+                if k[0] == "level"
+                else "goodness of fit"
             )
             rows.append(
                 {
@@ -434,7 +439,7 @@ class Problem:
         for sign, limit in ((1, high - off), (-1, off - low)):
             if gain(limit, sign) < 0:
                 continue
-            found.append(float(optimize.brentq(lambda m: gain(m, sign), 1e-9, limit, xtol=1e-7)))
+            found.append(float(optimize.brentq(gain, 1e-9, limit, args=(sign,), xtol=1e-7)))
         return min(found) if found else None
 
 
@@ -478,9 +483,7 @@ def select(problem: Problem, report=lambda line: None) -> dict:
             after = problem.heldout(effects, AFFECTS[cand])
             improvement = 1.0 - after["rms_z"] / before["rms_z"] if before["rms_z"] > 0 else 0.0
             grid, names = problem.structure(effects)
-            new = [n for n in names if n not in problem.structure(current.effects)[1]] or [
-                "theta"
-            ]
+            new = [n for n in names if n not in problem.structure(current.effects)[1]] or ["theta"]
             params = {}
             inside, excludes_off = True, True
             for n in new:
@@ -504,11 +507,9 @@ def select(problem: Problem, report=lambda line: None) -> dict:
                 reasons.append("its parameter's 95 % interval reaches the end of its range")
             if not excludes_off:
                 reasons.append("its parameter's 95 % interval includes 'off'")
-            resolved = None
             if not reasons:
                 after_views = problem.locate(f, keys=triggers) if triggers else []
                 still = [r for r in after_views if r["significant"]]
-                resolved = not still
                 if still:
                     reasons.append(
                         "the views that triggered the search stay significant: "

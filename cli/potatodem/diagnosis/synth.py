@@ -12,7 +12,8 @@ the case's trials, tracks and summary rows); the answer key goes to ``answer.jso
 it, which ``diagnose`` never reads. A case (with an effect; a null case has nothing to
 conceal, its check is only reported) is concealed when the conventional calibration
 (one restitution fitted to the mean rebound height per release height) still matches every
-mean within the campaign's replicate sd: the generator checks this and refuses a case where it does not hold.
+mean within the campaign's replicate sd: the generator checks this and refuses a case where
+it does not hold.
 """
 
 from __future__ import annotations
@@ -56,7 +57,9 @@ class DropCase:
             return "no-evidence"
         from potatodem.diagnosis.catalogue import get_effect
 
-        return "missing-physics" if get_effect(self.effect).kind == "contact" else "measurement-issue"
+        return (
+            "missing-physics" if get_effect(self.effect).kind == "contact" else "measurement-issue"
+        )
 
 
 CASES: dict[str, DropCase] = {
@@ -152,7 +155,9 @@ def generate(case: DropCase, rig, out_dir: Path, seed: int = 0, report=lambda li
     rng = np.random.default_rng([seed, sum(map(ord, case.id))])
     plan = _trial_plan(case, rng)
     truth = dict(case.truth)
-    model = drop_model.STIFFNESS if case.effect == "speed-dependent-restitution" else drop_model.BASE
+    model = (
+        drop_model.STIFFNESS if case.effect == "speed-dependent-restitution" else drop_model.BASE
+    )
     theta_ref = truth.get("theta", E_REFERENCE)
     hours = plan["elapsed_min"].to_numpy() / 60.0
     drift = truth.get("drift", 0.0) * (hours - hours.mean())
@@ -310,4 +315,3 @@ def describe(case: DropCase) -> str:
         f"{', '.join(f'{h:g}' for h in case.heights_mm)} mm at {case.fps:g} fps, "
         f"tracking sd {case.tracking_mm:g} mm; {case.note}"
     ).replace("; ;", ";")
-

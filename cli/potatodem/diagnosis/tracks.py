@@ -320,11 +320,26 @@ def bounce_speeds(
     """Impact and rebound speed of every resolved bounce, from parabolas fitted to flights.
 
     ``g`` fixes the flights' curvature (``None`` fits it per flight, e.g. to check a camera's
-    scale). Contacts longer than ``max_contact_s`` (plus two frames) are not bounces and are
-    skipped. Raises a one-line :class:`PotatodemError` when no bounce is resolved.
+    scale; the flights are then found with the curvature of the longest one). Contacts
+    longer than ``max_contact_s`` (plus two frames) are not bounces and are skipped. Raises
+    a one-line :class:`PotatodemError` when no bounce is resolved.
     """
     t, z = _check_track(t, z)
     flights = flight_segments(t, z, g if g is not None else G, noise, min_height)
+    if g is None:
+        # a scale or time-base error changes every flight's curvature alike: segment again
+        # with the curvature of the longest flight, fitted free (twice, as the first
+        # segmentation may have cut that flight short)
+        for _ in range(2):
+            longest = max(flights, key=lambda f: f.stop - f.start, default=None)
+            if longest is None or longest.stop - longest.start < 3 * MIN_FLIGHT_FRAMES:
+                break
+            a = -fit_parabola(
+                t[longest.start : longest.stop], z[longest.start : longest.stop]
+            ).acceleration
+            if not 0.5 * G < a < 2.0 * G:
+                break
+            flights = flight_segments(t, z, a, noise, min_height)
     dt = float(np.median(np.diff(t)))
     bounces = []
     for before, after in zip(flights, flights[1:], strict=False):

@@ -1,0 +1,54 @@
+"""The blind CI subset of the concealed-effect benchmark: one concealed case and one null
+case, fixed seeds, smoke fidelity, real LIGGGHTS drops end to end (synth, then diagnose on
+the written dataset alone)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from potatodem.campaign import RunStore
+from potatodem.datasets import load_dataset
+from potatodem.diagnosis import drop_model, synth
+from potatodem.diagnosis.diagnose import diagnose_dataset
+from potatodem.presets import get_preset
+
+pytestmark = pytest.mark.liggghts
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory):
+    store = RunStore(tmp_path_factory.mktemp("runs"))
+    return drop_model.DropRig(load_dataset("dutch15"), get_preset("smoke"), store, workers=2)
+
+
+def _blind(rig, case_id, seed, tmp_path):
+    dataset_dir, answer = synth.generate(synth.get_case(case_id), rig, tmp_path / case_id, seed)
+    assert (tmp_path / case_id / "answer.json").is_file()
+    assert not (dataset_dir / "answer.json").exists()  # the key stays outside the dataset
+    result = diagnose_dataset(
+        load_dataset(dataset_dir), rig.preset, rig.store, tmp_path / "out", workers=2, seed=seed
+    )
+    on_disk = json.loads((tmp_path / "out" / "diagnosis.json").read_text())
+    assert on_disk["verdict"] == result["verdict"]
+    assert (tmp_path / "out" / "residuals.png").stat().st_size > 10_000
+    return answer, result
+
+
+def test_concealed_frame_rate_is_found_blind(rig, tmp_path):
+    answer, result = _blind(rig, "drop-frame-rate", 0, tmp_path)
+    assert answer["concealment"]["concealed"]
+    assert result["verdict"] == "measurement-issue"
+    assert result["accepted"][0] == "frame-rate"
+    top = result["candidates"][0]
+    assert top["id"] == "frame-rate" and top["delta_bic"] >= 10
+    lo, hi = top["parameters"]["time_scale_factor"]["interval_95"]
+    assert lo <= answer["truth"]["time_scale_factor"] <= hi
+    assert "frame" in result["statement"].lower() or "time" in result["statement"].lower()
+
+
+def test_null_case_accepts_nothing(rig, tmp_path):
+    _, result = _blind(rig, "drop-null", 1, tmp_path)
+    assert result["accepted"] == []
+    assert result["verdict"] in ("no-evidence", "unexplained")
+    assert all(not c["accepted"] for c in result["candidates"])

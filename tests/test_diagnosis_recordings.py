@@ -1,0 +1,102 @@
+"""Replicate-level drop recordings: read, checked, turned into observations; bad files get
+one line naming the file, line and column (exit code 2 at the command line)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from potatodem.datasets import load_dataset
+from potatodem.diagnosis.recordings import load_drop
+from potatodem.errors import DatasetError
+from test_cli import assert_one_line_error, copy_dataset, potatodem
+from test_diagnosis_drop import drop_track
+
+TRIALS = "trial_id,order,elapsed_min,release_height_mm,face,mass_g\n"
+
+
+def write_tracked(tmp_path, heights=(300, 300, 500, 500), trials_header=TRIALS, tracks_rows=None):
+    root = copy_dataset(tmp_path)
+    rec = root / "recordings"
+    rows, tracks = [], []
+    for i, h in enumerate(heights):
+        tid = f"T{i + 1}"
+        rows.append(f"{tid},{i + 1},{3 * i},{h},skin,45.0")
+        t, z = drop_track(h0=h / 1000, e=0.7, noise=2e-4, seed=i)
+        tracks.append(pd.DataFrame({"trial_id": tid, "t_s": t, "z_mm": z * 1000}))
+    (rec / "drop_trials.csv").write_text(trials_header + "\n".join(rows) + "\n")
+    table = pd.concat(tracks)
+    (rec / "drop_tracks.csv").write_text(tracks_rows or table.to_csv(index=False))
+    toml = (root / "dataset.toml").read_text()
+    toml = toml.replace(
+        'recording = "recordings/drop.csv"\n',
+        'recording = "recordings/drop.csv"\ntrials = "recordings/drop_trials.csv"\n'
+        'tracks = "recordings/drop_tracks.csv"\n',
+        1,
+    )
+    (root / "dataset.toml").write_text(toml)
+    return root
+
+
+def test_tracked_drops_become_observations(tmp_path):
+    obs = load_drop(load_dataset(write_tracked(tmp_path)))
+    assert obs.level == "tracks" and len(obs.table) == 4
+    assert np.allclose(obs.table["ratio"], 0.7, atol=0.01)
+    assert np.allclose(obs.table["acceleration"], 1.0, atol=0.01)
+    assert np.allclose(obs.table["drop"], 1.0, atol=0.01)
+    assert set(obs.sigma) == {"ratio", "speed", "acceleration", "drop", "rebound"}
+
+
+def test_the_bundled_dataset_falls_back_to_its_summary_rows():
+    obs = load_drop(load_dataset("dutch15"))
+    assert obs.level == "summary"
+    assert list(obs.table["release_height_mm"]) == [300, 350, 400]
+    assert obs.components == ("rebound",)
+
+
+def test_a_missing_trials_column_names_file_and_column(tmp_path):
+    root = write_tracked(tmp_path, trials_header=TRIALS.replace(",mass_g", ",weight_g"))
+    with pytest.raises(DatasetError) as err:
+        load_drop(load_dataset(root))
+    assert "drop_trials.csv" in str(err.value) and "'mass_g'" in str(err.value)
+
+
+def test_a_trial_without_track_rows_is_named(tmp_path):
+    root = write_tracked(tmp_path)
+    path = root / "recordings" / "drop_tracks.csv"
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join(line for line in lines if not line.startswith("T4,")) + "\n")
+    with pytest.raises(DatasetError, match="no track rows for trial 'T4'"):
+        load_drop(load_dataset(root))
+
+
+def test_a_track_too_short_to_fit_names_the_trial_and_line(tmp_path):
+    root = write_tracked(tmp_path)
+    path = root / "recordings" / "drop_tracks.csv"
+    lines = path.read_text().splitlines()
+    keep = [lines[0]] + [ln for ln in lines[1:] if not ln.startswith("T2,")]
+    keep += [ln for ln in lines[1:] if ln.startswith("T2,")][:5]
+    path.write_text("\n".join(keep) + "\n")
+    with pytest.raises(DatasetError) as err:
+        load_drop(load_dataset(root))
+    text = str(err.value)
+    assert "drop_tracks.csv" in text and "trial 'T2'" in text and "line " in text
+
+
+def test_diagnose_reports_a_bad_recording_in_one_line(tmp_path):
+    root = write_tracked(tmp_path)
+    path = root / "recordings" / "drop_trials.csv"
+    path.write_text(path.read_text().replace("T3,3,6,500", "T3,3,6,fifty"))
+    proc = potatodem("diagnose", str(root), "--out", str(tmp_path / "out"))
+    assert_one_line_error(proc, "drop_trials.csv", "release_height_mm")
+
+
+def test_synth_lists_its_cases():
+    proc = potatodem("synth", "--list")
+    assert proc.returncode == 0, proc.stderr
+    for case in ("drop-speed-restitution", "drop-frame-rate", "drop-null"):
+        assert case in proc.stdout
+
+
+def test_synth_refuses_an_unknown_case():
+    assert_one_line_error(potatodem("synth", "drop-gremlins"), "no synthetic case")
