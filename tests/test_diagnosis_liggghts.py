@@ -27,7 +27,13 @@ def _blind(rig, case_id, seed, tmp_path):
     assert (tmp_path / case_id / "answer.json").is_file()
     assert not (dataset_dir / "answer.json").exists()  # the key stays outside the dataset
     result = diagnose_dataset(
-        load_dataset(dataset_dir), rig.preset, rig.store, tmp_path / "out", workers=2, seed=seed
+        load_dataset(dataset_dir),
+        rig.preset,
+        rig.store,
+        tmp_path / "out",
+        workers=2,
+        bootstrap=199,  # Holm over the 5 views can still reach p < 0.05
+        seed=seed,
     )
     on_disk = json.loads((tmp_path / "out" / "diagnosis.json").read_text())
     assert on_disk["verdict"] == result["verdict"]

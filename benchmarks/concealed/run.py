@@ -1,5 +1,5 @@
-"""Blind scoring of ``potatodem diagnose`` on synthetic drop campaigns with a concealed
-effect (and null cases with nothing hidden).
+"""Blind scoring of ``potatodem diagnose`` on synthetic drop and tilting-plane campaigns
+with a concealed effect (and null cases with nothing hidden).
 
 For every case and seed: ``potatodem synth`` writes the dataset from LIGGGHTS drops (its
 answer key beside it), ``potatodem diagnose`` runs on the dataset alone, and the score
@@ -25,7 +25,7 @@ sys.path.insert(0, str(ROOT / "cli"))
 
 from potatodem.campaign import RunStore, write_json_atomic  # noqa: E402
 from potatodem.datasets import load_dataset  # noqa: E402
-from potatodem.diagnosis import drop_model, synth  # noqa: E402
+from potatodem.diagnosis import drop_model, incline_diag, synth  # noqa: E402
 from potatodem.diagnosis.diagnose import diagnose_dataset  # noqa: E402
 from potatodem.errors import PotatodemError  # noqa: E402
 from potatodem.presets import get_preset  # noqa: E402
@@ -33,9 +33,10 @@ from potatodem.presets import get_preset  # noqa: E402
 
 def score(answer: dict, result: dict) -> dict:
     effect = answer["effect"]
-    cands = result["candidates"]
+    test = answer.get("test", "drop")
+    cands = [c for c in result["candidates"] if c.get("test", test) == test]
     ranked = [c["id"] for c in sorted(cands, key=lambda c: -c["delta_bic"])]
-    accepted = result["accepted"]
+    accepted = result["accepted_by_test"].get(test, [])
     out = {
         "case": answer["case"],
         "seed": answer["seed"],
@@ -86,7 +87,10 @@ def main(argv=None) -> int:
     preset = get_preset(args.preset)
     store = RunStore(args.runs)
     base = load_dataset("dutch15")
-    rig = drop_model.DropRig(base, preset, store, args.workers)
+    rigs = {
+        "drop": drop_model.DropRig(base, preset, store, args.workers),
+        "incline": incline_diag.InclineRigDiag(base, preset, store, args.workers),
+    }
     rows = []
     started = time.perf_counter()
     for case_id in args.cases:
@@ -95,7 +99,7 @@ def main(argv=None) -> int:
             folder = args.out / args.preset / f"{case_id}-{seed}"
             t0 = time.perf_counter()
             try:
-                dataset_dir, answer = synth.generate(case, rig, folder, seed)
+                dataset_dir, answer = synth.generate(case, rigs[case.test], folder, seed)
             except PotatodemError as exc:
                 rows.append({"case": case_id, "seed": seed, "refused": str(exc)})
                 print(f"{case_id} seed {seed}: refused: {exc}", flush=True)
@@ -109,6 +113,7 @@ def main(argv=None) -> int:
                 workers=args.workers,
                 bootstrap=args.bootstrap,
                 seed=seed,
+                tests=(case.test,),
             )
             row = score(answer, result)
             row.update({"synth_s": t1 - t0, "diagnose_s": time.perf_counter() - t1})

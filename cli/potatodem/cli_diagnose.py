@@ -49,10 +49,17 @@ DIAGNOSIS_DIR = "diagnose"
     help="Parametric-bootstrap replicates per residual-view test.",
 )
 @click.option("--seed", type=int, default=0, show_default=True, help="Bootstrap seed.")
+@click.option(
+    "--tests",
+    default=None,
+    metavar="drop,incline",
+    help="Tests to diagnose [default: the drop test, and the incline when the dataset has "
+    "per-trial onsets (tests.incline.trials)].",
+)
 @_campaign_options
 @click.option("--json", "as_json", is_flag=True, help="Print diagnosis.json on stdout.")
 def diagnose_command(
-    dataset, list_effects, preset, out, bootstrap, seed, runs, workers, as_json, quiet
+    dataset, list_effects, preset, out, bootstrap, seed, tests, runs, workers, as_json, quiet
 ):
     """Diagnose DATASET (a bundled name or a folder): where the drop recordings and the
     calibrated model disagree, which omitted effect explains it, and the fit with it."""
@@ -78,6 +85,7 @@ def diagnose_command(
         bootstrap=bootstrap,
         seed=seed,
         report=_quiet if quiet else _stderr,
+        tests=tuple(t.strip() for t in tests.split(",") if t.strip()) if tests else None,
     )
     if as_json:
         click.echo(json.dumps(result, indent=2, sort_keys=True))
@@ -114,7 +122,7 @@ def synth_command(case, list_cases, out, seed, source, preset, runs, workers, qu
     (or none), with its answer key beside it."""
     from potatodem.campaign import RunStore
     from potatodem.datasets import load_dataset
-    from potatodem.diagnosis import drop_model, synth
+    from potatodem.diagnosis import drop_model, incline_diag, synth
     from potatodem.presets import get_preset
 
     if list_cases:
@@ -126,15 +134,22 @@ def synth_command(case, list_cases, out, seed, source, preset, runs, workers, qu
     spec = synth.get_case(case)
     base = load_dataset(source)
     folder = out if out is not None else Path("potatodem-results") / "synth" / f"{case}-{seed}"
-    rig = drop_model.DropRig(
+    rig_class = drop_model.DropRig if spec.test == "drop" else incline_diag.InclineRigDiag
+    rig = rig_class(
         base, get_preset(preset), RunStore(_runs_dir(runs)), workers, _quiet if quiet else _stderr
     )
     dataset_dir, answer = synth.generate(spec, rig, folder, seed, _quiet if quiet else _stderr)
     c = answer["concealment"]
-    click.echo(
-        f"{case}: conventional restitution {c['conventional_restitution']:.3f} matches every "
-        f"mean rebound within {c['worst_sd']:.2f} sd (concealed)"
-    )
+    if spec.test == "drop":
+        click.echo(
+            f"{case}: conventional restitution {c['conventional_restitution']:.3f} matches "
+            f"every mean rebound within {c['worst_sd']:.2f} sd (concealed)"
+        )
+    else:
+        click.echo(
+            f"{case}: conventional friction {c['conventional_friction']:.3f} matches the mean "
+            f"onset {c['mean_onset_deg']:.2f}° (concealed)"
+        )
     click.echo(str(dataset_dir))
 
 

@@ -1518,46 +1518,58 @@ def generic_section(ctx: Context, sec: Section, loaded: Loaded) -> None:
 
 @_guarded
 def diagnosis_section(ctx: Context, sec: Section, loaded: Loaded) -> None:
-    """The verdict, the plain-language statement, the located mismatches, the candidates
-    through the gate and the before/after residuals."""
+    """The combined verdict, the plain-language statement, and per test the located
+    mismatches, the candidates through the gate and the before/after residuals."""
     data = loaded.data
+    tests = _dict(data.get("tests"))
     sec.facts(
         [
             ("verdict", data.get("verdict")),
             ("accepted", ", ".join(_list(data.get("accepted"))) or "none"),
-            ("baseline", dig(data, "baseline", "model")),
-            ("observations", dig(data, "observations", "source")),
+            ("tests", ", ".join(tests) or None),
             ("preset", data.get("preset")),
         ],
         "Verdict",
         highlight=True,
     )
     sec.text(data.get("statement"), "In plain words")
-    rows = [
-        [_text(m.get("view")) or "", num(m.get("statistic")), num(m.get("p_holm", m.get("p")))]
-        for m in _list(data.get("views"))
-    ]
-    sec.table(["residual view", "statistic", "p (Holm)"], rows, "Where the model misses")
-    rows = [
-        [
-            _text(c.get("id")) or "",
-            _text(c.get("kind")) or "",
-            num(c.get("delta_bic")),
-            pct(c.get("heldout_improvement"), 0),
-            "yes" if c.get("accepted") else "no",
-            _text(c.get("reason")) or "",
+    for name, t in tests.items():
+        t = _dict(t)
+        sec.facts(
+            [
+                ("verdict", t.get("verdict")),
+                ("baseline", dig(t, "baseline", "model")),
+                ("observations", dig(t, "observations", "source")),
+            ],
+            f"{name} test",
+        )
+        rows = [
+            [_text(m.get("view")) or "", num(m.get("statistic")), num(m.get("p_holm", m.get("p")))]
+            for m in _list(t.get("views"))
         ]
-        for c in _list(data.get("candidates"))
-    ]
-    sec.table(
-        ["candidate", "kind", "ΔBIC", "held-out gain", "accepted", "gate"],
-        rows,
-        "Candidates",
-        note=f"gate: ΔBIC ≥ {num(dig(data, 'gate', 'delta_bic_min'))}, held-out gain ≥ "
-        f"{pct(dig(data, 'gate', 'heldout_improvement_min'), 0)}, interval inside the range "
-        "and excluding off, triggering views resolved",
-    )
-    sec.images(_images(loaded.folder, [("residuals.png", "residuals before and after")]))
+        sec.table(
+            ["residual view", "statistic", "p (Holm)"], rows, f"{name}: where the model misses"
+        )
+        rows = [
+            [
+                _text(c.get("id")) or "",
+                _text(c.get("kind")) or "",
+                num(c.get("delta_bic")),
+                pct(c.get("heldout_improvement"), 0),
+                "yes" if c.get("accepted") else "no",
+                _text(c.get("reason")) or "",
+            ]
+            for c in _list(t.get("candidates"))
+        ]
+        sec.table(
+            ["candidate", "kind", "ΔBIC", "held-out gain", "accepted", "gate"],
+            rows,
+            f"{name}: candidates",
+            note=f"gate: ΔBIC ≥ {num(dig(data, 'gate', 'delta_bic_min'))}, held-out gain ≥ "
+            f"{pct(dig(data, 'gate', 'heldout_improvement_min'), 0)}, interval inside the "
+            "range and excluding off, triggering views resolved",
+        )
+    sec.images(_images(loaded.folder, [("residuals*.png", "residuals before and after")]))
     sec.headline = f"{data.get('verdict')}" + (
         f": {', '.join(_list(data.get('accepted')))}" if data.get("accepted") else ""
     )

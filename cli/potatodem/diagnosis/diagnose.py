@@ -44,20 +44,18 @@ def verdict_of(selection: dict) -> str:
 
 def statement(selection: dict, problem: drop_diag.Problem) -> str:
     base = selection["baseline"]
-    _, _, held = problem.split()
-    held_txt = ", ".join(f"{h:g}" for h in held)
     lines = []
     sig = selection["mismatches"]
     if sig:
         top = sig[0]
         lines.append(
-            f"The calibrated drop model ({drop_model.BASE.describe(base.x[0])}, refitted) "
+            f"The calibrated {problem.test} model ({problem.describe_base(base.x)}, refitted) "
             f"misses the recordings in {len(sig)} view(s); the strongest: {top['view']} "
             f"(p = {top.get('p_holm', top['p']):.3g} after Holm)."
         )
     else:
         lines.append(
-            f"The calibrated drop model ({drop_model.BASE.describe(base.x[0])}, refitted) "
+            f"The calibrated {problem.test} model ({problem.describe_base(base.x)}, refitted) "
             "leaves no residual view significant at 5 % (bootstrap, Holm)."
         )
     by_id = {c["id"]: c for c in selection["candidates"]}
@@ -67,9 +65,10 @@ def statement(selection: dict, problem: drop_diag.Problem) -> str:
         params = "; ".join(_param_text(n, p) for n, p in c["parameters"].items())
         lines.append(
             f"It is explained by {e.name.lower()} ({e.kind}): {params}. BIC fell by "
-            f"{c['delta_bic']:.1f}; the held-out {held_txt} mm rebound error fell from "
-            f"{c['heldout_before']['rebound_mm']:.1f} to {c['heldout_after']['rebound_mm']:.1f} mm "
-            f"(all components: {c['heldout_improvement']:.0%} better)."
+            f"{c['delta_bic']:.1f}; "
+            + problem.heldout_phrase(c["heldout_before"], c["heldout_after"])
+            + f" (standardised residuals of what it changes: {c['heldout_improvement']:.0%} "
+            "better)."
         )
     for a, b in selection["ties"]:
         lines.append(
@@ -96,9 +95,11 @@ def statement(selection: dict, problem: drop_diag.Problem) -> str:
                 "The smallest departures these recordings would have detected (BIC gain "
                 f"{drop_diag.GATE_BIC:g}): " + ", ".join(det) + "."
             )
+    for note in getattr(problem, "notes", ()):
+        lines.append(note)
     for c, why in selection["not_testable"].items():
         lines.append(f"Not tested: {c} ({why}).")
-    return " ".join(lines)
+    return f"{problem.test.capitalize()} test: " + " ".join(lines)
 
 
 def confirm(problem, rig, selection, report) -> dict | None:
@@ -114,7 +115,7 @@ def confirm(problem, rig, selection, report) -> dict | None:
     grid = problem.grids[model.id]
     rows = []
     for h, o in zip(heights, outcomes, strict=True):
-        direct = drop_model.normalise(o.result["observables"]["track"], h)
+        direct = drop_model.observe(o, h, problem.obs.camera)
         rows.append(
             {
                 "height_mm": float(h * 1000),
@@ -130,15 +131,31 @@ def confirm(problem, rig, selection, report) -> dict | None:
     return {"model": model.id, "theta": theta, "runs": rows, "max_ratio_difference": worst}
 
 
+def combined_verdict(verdicts) -> str:
+    """One verdict over the tests: missing physics anywhere first, then a measurement
+    issue, then an unexplained mismatch; no evidence only when every test says so."""
+    for v in ("missing-physics", "measurement-issue", "unexplained"):
+        if v in verdicts:
+            return v
+    return "no-evidence"
+
+
 def residual_plot(problem, selection, path: Path) -> Path:
     from potatodem.plots import _save, plt
 
     comps = problem.obs.components
     fig, axes = plt.subplots(1, len(comps), figsize=(3.2 * len(comps), 3.2), squeeze=False)
-    x = problem.obs.table["release_height_mm"].to_numpy(float)
+    xcol, xlabel = (
+        ("release_height_mm", "release height (mm)")
+        if problem.test == "drop"
+        else ("order", "trial (acquisition order)")
+    )
+    x = problem.obs.table[xcol].to_numpy(float)
     base, final = selection["baseline"], selection["final"]
     rng = np.random.default_rng(0)
-    jitter = rng.uniform(-6, 6, len(x))
+    jitter = (
+        rng.uniform(-6, 6, len(x)) if problem.test == "drop" else rng.uniform(-0.15, 0.15, len(x))
+    )
     for ax, c in zip(axes[0], comps, strict=True):
         ax.axhline(0, color="0.6", lw=0.8)
         ax.scatter(x + jitter, base.z[c], s=12, color="0.55", label="baseline")
@@ -150,12 +167,12 @@ def residual_plot(problem, selection, path: Path) -> Path:
                 color="tab:red",
                 label="+ " + ", ".join(selection["accepted"]),
             )
-        ax.set_title(drop_model.COMPONENT_LABELS[c], fontsize=8)
-        ax.set_xlabel("release height (mm)", fontsize=8)
+        ax.set_title(problem.labels[c], fontsize=8)
+        ax.set_xlabel(xlabel, fontsize=8)
         ax.tick_params(labelsize=7)
     axes[0][0].set_ylabel("residual / recording noise", fontsize=8)
     axes[0][0].legend(fontsize=7)
-    fig.suptitle("drop test: residuals before and after the diagnosis", fontsize=9)
+    fig.suptitle(f"{problem.test} test: residuals before and after the diagnosis", fontsize=9)
     _save(fig, path)
     plt.close(fig)
     return path
@@ -163,6 +180,60 @@ def residual_plot(problem, selection, path: Path) -> Path:
 
 def _views_json(rows):
     return [{k: v for k, v in r.items() if k != "key"} for r in rows]
+
+
+TESTS = ("drop", "incline")
+
+
+def _test_result(problem, selection, confirmation, plot: Path, extra: dict) -> dict:
+    base = selection["baseline"]
+    verdict = verdict_of(selection)
+    return {
+        "test": problem.test,
+        "verdict": verdict,
+        "statement": statement(selection, problem),
+        "accepted": selection["accepted"],
+        "mismatches": _views_json(selection["mismatches"]),
+        "views": _views_json(selection["located"]),
+        "views_after": _views_json(selection["final_views"]),
+        "candidates": [{"test": problem.test, **c} for c in selection["candidates"]],
+        "ties": selection["ties"],
+        "not_testable": selection["not_testable"],
+        "smallest_detectable": selection["smallest_detectable"],
+        "confirmation": confirmation,
+        "baseline": {
+            "model": problem.describe_base(base.x),
+            "parameter": float(base.x[0]),
+            "chi2": base.chi2,
+            "n": base.n,
+            "bic": base.bic,
+        },
+        "final": {
+            "effects": list(selection["final"].effects),
+            "fit": selection["final"].params(),
+            "chi2": selection["final"].chi2,
+            "bic": selection["final"].bic,
+        },
+        "heldout": problem.split()[2],
+        "observations": {
+            "level": problem.obs.level,
+            "source": problem.obs.source,
+            "noise_sd": problem.obs.sigma,
+            "camera": problem.obs.camera,
+            "trials": int(len(problem.obs.table)),
+        },
+        "grids": {
+            k: {
+                "parameter": g.model.parameter,
+                "values": [float(v) for v in g.theta],
+                "heights_mm": [float(h * 1000) for h in g.heights_m],
+                "runs": g.runs,
+            }
+            for k, g in problem.grids.items()
+        },
+        "plot": plot.name,
+        **extra,
+    }
 
 
 def diagnose_dataset(
@@ -174,74 +245,70 @@ def diagnose_dataset(
     bootstrap: int = 499,
     seed: int = 0,
     report=lambda line: None,
+    tests: tuple[str, ...] | None = None,
 ) -> dict:
+    """Diagnose every single-body test of ``dataset`` that has recordings to diagnose (or
+    the ``tests`` named), one combined verdict."""
+    from potatodem.diagnosis import incline_diag
+    from potatodem.errors import PotatodemError
+
     started = time.perf_counter()
-    obs = load_drop(dataset)
-    report(f"drop test: {obs.source}")
-    rig = drop_model.DropRig(dataset, preset, store, workers, report)
-    heights = np.sort(obs.table["height_m"].unique())
-    grids = {drop_model.BASE.id: rig.grid(drop_model.BASE, heights)}
-    if heights.size >= 3:
-        grids[drop_model.STIFFNESS.id] = rig.grid(drop_model.STIFFNESS, heights)
-    problem = drop_diag.Problem(obs, grids, np.random.default_rng(seed), bootstrap)
-    selection = drop_diag.select(problem, report)
-    confirmation = confirm(problem, rig, selection, report)
-    verdict = verdict_of(selection)
-    text = statement(selection, problem)
+    wanted = tuple(tests) if tests else TESTS
+    unknown = [t for t in wanted if t not in TESTS]
+    if unknown:
+        raise PotatodemError(f"diagnose: no test {unknown[0]!r} (tests: {', '.join(TESTS)})")
     out_dir.mkdir(parents=True, exist_ok=True)
-    plot = residual_plot(problem, selection, out_dir / "residuals.png")
-    base = selection["baseline"]
+    rng = np.random.default_rng(seed)
+    per_test: dict[str, dict] = {}
+    if "drop" in wanted:
+        obs = load_drop(dataset)
+        report(f"drop test: {obs.source}")
+        rig = drop_model.DropRig(dataset, preset, store, workers, report)
+        heights = np.sort(obs.table["height_m"].unique())
+        grids = {drop_model.BASE.id: rig.grid(drop_model.BASE, heights, obs.camera)}
+        if heights.size >= 3:
+            grids[drop_model.STIFFNESS.id] = rig.grid(drop_model.STIFFNESS, heights, obs.camera)
+        problem = drop_diag.Problem(obs, grids, rng, bootstrap)
+        selection = drop_diag.select(problem, report)
+        confirmation = confirm(problem, rig, selection, report)
+        plot = residual_plot(problem, selection, out_dir / "residuals.png")
+        per_test["drop"] = _test_result(problem, selection, confirmation, plot, {})
+    if "incline" in wanted:
+        problem, _ = incline_diag.incline_problem(
+            dataset, preset, store, workers, rng, bootstrap, report
+        )
+        if problem is None and tests:
+            raise PotatodemError(
+                f"{dataset.toml_path}: no tests.incline.trials: the incline diagnosis needs "
+                "per-trial onset angles"
+            )
+        if problem is not None:
+            problem.notes = (incline_diag.FACE_NOTE[0].upper() + incline_diag.FACE_NOTE[1:] + ".",)
+            selection = drop_diag.select(problem, report)
+            plot = residual_plot(problem, selection, out_dir / "residuals-incline.png")
+            per_test["incline"] = _test_result(problem, selection, None, plot, {})
+    verdict = combined_verdict([r["verdict"] for r in per_test.values()])
+    text = " ".join(r["statement"] for r in per_test.values())
+    accepted = [a for r in per_test.values() for a in r["accepted"]]
     result = {
         "verdict": verdict,
         "statement": text,
-        "accepted": selection["accepted"],
-        "mismatches": _views_json(selection["mismatches"]),
-        "views": _views_json(selection["located"]),
-        "views_after": _views_json(selection["final_views"]),
-        "candidates": selection["candidates"],
-        "ties": selection["ties"],
-        "not_testable": selection["not_testable"],
-        "smallest_detectable": selection["smallest_detectable"],
-        "confirmation": confirmation,
-        "baseline": {
-            "model": drop_model.BASE.describe(base.x[0]),
-            "restitution": float(base.x[0]),
-            "chi2": base.chi2,
-            "n": base.n,
-            "bic": base.bic,
-        },
-        "final": {
-            "effects": list(selection["final"].effects),
-            "fit": selection["final"].params(),
-            "chi2": selection["final"].chi2,
-            "bic": selection["final"].bic,
-        },
+        "accepted": list(dict.fromkeys(accepted)),
+        "accepted_by_test": {t: r["accepted"] for t, r in per_test.items()},
+        "mismatches": [m for r in per_test.values() for m in r["mismatches"]],
+        "views": [v for r in per_test.values() for v in r["views"]],
+        "candidates": [c for r in per_test.values() for c in r["candidates"]],
+        "tests": per_test,
         "gate": {
             "delta_bic_min": drop_diag.GATE_BIC,
             "heldout_improvement_min": drop_diag.GATE_HELDOUT,
-            "heldout_heights_mm": problem.split()[2],
             "alpha_holm": drop_diag.ALPHA,
             "bootstrap": bootstrap,
-        },
-        "observations": {
-            "test": "drop",
-            "level": obs.level,
-            "source": obs.source,
-            "noise_sd": obs.sigma,
-            "trials": int(len(obs.table)),
-        },
-        "grids": {
-            k: {
-                "parameter": g.model.parameter,
-                "values": [float(v) for v in g.theta],
-                "heights_mm": [float(h * 1000) for h in g.heights_m],
-                "runs": g.runs,
-            }
-            for k, g in grids.items()
+            "tie_bic": drop_diag.TIE_BIC,
         },
         "dataset": dataset.name,
         "preset": preset.name,
-        "files": {"plot": plot.name, "statement": "diagnosis.txt"},
+        "files": {"statement": "diagnosis.txt", "plots": [r["plot"] for r in per_test.values()]},
         "wall_time_s": time.perf_counter() - started,
     }
     write_text_atomic(out_dir / "diagnosis.txt", text + "\n")

@@ -98,7 +98,8 @@ class Fit:
 
 @dataclass
 class Problem:
-    """The observations, the contact grids and the fitting machinery."""
+    """The observations, the contact grids and the fitting machinery (the drop test;
+    another test subclasses it with its own candidates, model and split)."""
 
     obs: DropObservations
     grids: dict  # ContactModel.id -> Grid
@@ -106,15 +107,31 @@ class Problem:
     bootstrap: int = 499
     _cache: dict = field(default_factory=dict)
 
+    test = "drop"
+    base_model = drop_model.BASE
+    candidates = CANDIDATES
+    contact = CONTACT
+    extra = EXTRA
+    affects = AFFECTS
+    covariates = COVARIATES
+    labels = drop_model.COMPONENT_LABELS
+    heldout_key, heldout_unit = "rebound_mm", "mm"  # the held-out error in the user's unit
+
+    def extra_range(self, name: str) -> tuple[float, float, float]:
+        return extra_range(name)
+
+    def describe_base(self, x) -> str:
+        return self.base_model.describe(x[0])
+
     # ------------------------------------------------------------------ model
     def structure(self, effects) -> tuple[drop_model.Grid, tuple[str, ...]]:
-        model = drop_model.BASE
+        model = self.base_model
         extras = []
         for e in effects:
-            if e in CONTACT:
-                model = CONTACT[e]
+            if e in self.contact:
+                model = self.contact[e]
             else:
-                extras.append(EXTRA[e])
+                extras.append(self.extra[e])
         return self.grids[model.id], ("theta", *extras)
 
     def applicable(self) -> dict[str, str | None]:
@@ -171,7 +188,7 @@ class Problem:
             if n == "theta":
                 a, b = grid.bounds
             else:
-                a, b, _ = extra_range(n)
+                a, b, _ = self.extra_range(n)
             lo.append(a)
             hi.append(b)
         return np.array(lo), np.array(hi)
@@ -200,7 +217,7 @@ class Problem:
             x0 = []
             for i in free:
                 n = names[i]
-                x0.append(theta if n == "theta" else extra_range(n)[2])
+                x0.append(theta if n == "theta" else self.extra_range(n)[2])
             starts.append(np.clip(np.array(x0), lo[free] + 1e-9, hi[free] - 1e-9))
         best = None
         for x0 in starts:
@@ -230,7 +247,7 @@ class Problem:
             return self._cache["covariates"]
         table, out = self.obs.table, []
         n = len(table)
-        for label, column, kind in COVARIATES:
+        for label, column, kind in self.covariates:
             if column not in table.columns:
                 continue
             v = table[column]
@@ -328,12 +345,12 @@ class Problem:
             )
             rows.append(
                 {
-                    "test": "drop",
+                    "test": self.test,
                     "view": view,
                     "key": list(k),
                     "statistic": v,
                     "components": parts,
-                    "largest": drop_model.COMPONENT_LABELS.get(top, top),
+                    "largest": self.labels.get(top, top),
                     "p": p,
                 }
             )
@@ -396,37 +413,73 @@ class Problem:
         held = self.obs.table["release_height_mm"].isin(out_h).to_numpy()
         return np.flatnonzero(~held), np.flatnonzero(held), [float(h) for h in out_h]
 
-    def heldout(self, effects, components=None) -> dict:
-        """Fit on the lower release heights, predict the held-out highest ones: the RMS of
-        the standardised residuals over ``components`` (default: all) and the RMS rebound
-        error in mm."""
+    # the conditions a candidate's held-out prediction is judged on: its signature's
+    # covariate (``session`` is the session's thirds by time)
+    heldout_groups = {
+        "session-drift": "session",
+        "cut-face-contact": "face",
+    }
+    default_group = "release_height_mm"
+
+    def _groups(self, rows: np.ndarray, by: str) -> list[np.ndarray]:
+        table = self.obs.table.iloc[rows]
+        if by == "session":
+            hours = table["hours"].to_numpy(float)
+            edges = np.quantile(self.obs.table["hours"].to_numpy(float), [1 / 3, 2 / 3])
+            key = np.digitize(hours, edges)
+        else:
+            key = table[by].astype(str).to_numpy()
+        return [np.flatnonzero(key == k) for k in np.unique(key)]
+
+    def heldout(self, effects, components=None, candidate: str | None = None) -> dict:
+        """Fit on the training trials, predict the held-out conditions (:meth:`split`):
+        the RMS over held-out conditions and ``components`` (default: all) of the mean
+        standardised residual (the prediction's bias; the noise averages out), and the
+        same in the user's unit (:meth:`heldout_error`)."""
         train, test, _ = self.split()
         data = self._data()
         f = self.fit(effects, rows=train)
         _, pred = self._residuals(effects, f.x, data, test)
         used = [c for c in (components or self.obs.components) if c in self.obs.components]
-        z = []
+        by = self.heldout_groups.get(candidate, self.default_group)
+        groups = self._groups(test, by)
+        bias = []
         for c in used:
             s = self.sigma(c)
             s = s[test] if not np.isscalar(s) else s
-            z.append((data[c][test] - pred[c]) / s)
-        z = np.concatenate(z)
+            z = (data[c][test] - pred[c]) / s
+            bias.extend(float(z[g].mean()) for g in groups)
+        bias = np.array(bias)
+        return {
+            "rms_bias_z": float(np.sqrt(np.mean(bias**2))),
+            self.heldout_key: self.heldout_error(data, pred, test, groups),
+            "components": used,
+            "conditions": by,
+        }
+
+    def heldout_phrase(self, before: dict, after: dict) -> str:
+        _, _, held = self.split()
+        heights = ", ".join(f"{h:g}" for h in held)
+        return (
+            f"the held-out {heights} mm rebound error fell from {before['rebound_mm']:.1f} "
+            f"to {after['rebound_mm']:.1f} mm"
+        )
+
+    def heldout_error(self, data, pred, test, groups) -> float:
+        """The held-out error in the user's unit: RMS over the held-out conditions of the
+        mean rebound height error, mm."""
         table = self.obs.table.iloc[test]
         mm = (data["rebound"][test] - pred["rebound"]) * table["release_height_mm"].to_numpy()
-        return {
-            "rms_z": float(np.sqrt(np.mean(z**2))),
-            "rebound_mm": float(np.sqrt(np.mean(mm**2))),
-            "components": used,
-        }
+        return float(np.sqrt(np.mean([mm[g].mean() ** 2 for g in groups])))
 
     # ------------------------------------------------------------------ detectability
     def smallest_detectable(self, base: Fit, effect: str) -> float | None:
         """The smallest departure of ``effect``'s parameter from off that would lower BIC
         by :data:`GATE_BIC` in these recordings (noise-free expectation)."""
-        if effect not in EXTRA:
+        if effect not in self.extra:
             return None
-        name = EXTRA[effect]
-        low, high, off = extra_range(name)
+        name = self.extra[effect]
+        low, high, off = self.extra_range(name)
         effects = (*base.effects, effect)
         _, names = self.structure(effects)
 
@@ -458,7 +511,7 @@ def select(problem: Problem, report=lambda line: None) -> dict:
     conservation = problem.conservation()
     mismatches = [r for r in located if r["significant"]] + conservation
     report(
-        f"baseline: {drop_model.BASE.describe(base.x[0])}, chi2 {base.chi2:.1f} over "
+        f"baseline: {problem.describe_base(base.x)}, chi2 {base.chi2:.1f} over "
         f"{base.n} values; {len(mismatches)} significant view(s) of {len(located)}"
     )
     applicable = problem.applicable()
@@ -469,19 +522,20 @@ def select(problem: Problem, report=lambda line: None) -> dict:
     ties = []
     while True:
         results = []
-        for cand in CANDIDATES:
+        for cand in problem.candidates:
             if cand in accepted:
                 continue
             if applicable[cand]:
                 continue
-            if cand in CONTACT and any(a in CONTACT for a in accepted):
+            if cand in problem.contact and any(a in problem.contact for a in accepted):
                 continue
             effects = (*current.effects, cand)
             f = problem.fit(effects)
             delta = current.bic - f.bic
-            before = problem.heldout(current.effects, AFFECTS[cand])
-            after = problem.heldout(effects, AFFECTS[cand])
-            improvement = 1.0 - after["rms_z"] / before["rms_z"] if before["rms_z"] > 0 else 0.0
+            before = problem.heldout(current.effects, problem.affects[cand], cand)
+            after = problem.heldout(effects, problem.affects[cand], cand)
+            b, a = before["rms_bias_z"], after["rms_bias_z"]
+            improvement = 1.0 - a / b if b > 0 else 0.0
             grid, names = problem.structure(effects)
             new = [n for n in names if n not in problem.structure(current.effects)[1]] or ["theta"]
             params = {}
@@ -492,8 +546,8 @@ def select(problem: Problem, report=lambda line: None) -> dict:
                 params[n] = {"value": value, "interval_95": [lo_ci, hi_ci]}
                 if lo_ci is None or hi_ci is None:
                     inside = False
-                if n in EXTRA.values():
-                    off = extra_range(n)[2]
+                if n in problem.extra.values():
+                    off = problem.extra_range(n)[2]
                     if lo_ci is not None and hi_ci is not None and lo_ci <= off <= hi_ci:
                         excludes_off = False
             reasons = []
@@ -565,7 +619,7 @@ def select(problem: Problem, report=lambda line: None) -> dict:
     not_testable = {c: why for c, why in applicable.items() if why}
     detectable = {}
     if not accepted:
-        for c in EXTRA:
+        for c in problem.extra:
             if applicable[c] is None:
                 detectable[c] = problem.smallest_detectable(base, c)
     return {

@@ -163,7 +163,9 @@ class DropRig:
     def run(self, specs) -> list:
         return execute(self.store, specs, workers=self.workers, report=self.report)
 
-    def grid(self, model: ContactModel, heights_m) -> Grid:
+    def grid(self, model: ContactModel, heights_m, camera: dict | None = None) -> Grid:
+        """The model's runs at every height and grid value; observables through
+        :func:`observe` (filmed like the recordings when ``camera`` is given)."""
         heights = np.array(sorted({round(float(h), 6) for h in heights_m}))
         if len(heights) < 2:
             raise ValueError("a drop grid needs at least two release heights")
@@ -173,10 +175,37 @@ class DropRig:
         values = {c: np.empty((len(theta), len(heights))) for c in COMPONENTS}
         for k, outcome in enumerate(outcomes):
             i, j = divmod(k, len(heights))
-            obs = normalise(outcome.result["observables"]["track"], heights[j])
+            obs = observe(outcome, heights[j], camera)
             for c in COMPONENTS:
                 values[c][i, j] = obs[c]
         return Grid(model, heights, theta, values, [o.run_dir.name for o in outcomes])
+
+
+FILM_PHASES = (0.0, 0.25, 0.5, 0.75)  # frame phases averaged when filming a simulated track
+
+
+def observe(outcome, nominal_height_m: float, camera: dict | None = None) -> dict:
+    """A run's observables, dimensionless. With ``camera`` (``fps``, ``noise_m``) the
+    simulated track is sampled at the recording's frame rate (noise free, averaged over
+    :data:`FILM_PHASES` of the frame clock) and its flights are found with the recording's
+    noise level, so that sampling and segmentation bias the simulation as they bias the
+    recording."""
+    if camera is None:
+        return normalise(outcome.result["observables"]["track"], nominal_height_m)
+    from potatodem import engine
+    from potatodem.diagnosis.tracks import track_observables
+
+    track = engine.parse_print(outcome.run_dir / "track.txt")
+    t_sim = track["t_s"].to_numpy() - float(track["t_s"].iloc[0])
+    z_sim = track["z_m"].to_numpy()
+    dt = 1.0 / float(camera["fps"])
+    runs = []
+    for phase in FILM_PHASES:
+        t = np.arange(phase * dt, t_sim[-1], dt)
+        z = np.interp(t, t_sim, z_sim)
+        obs = track_observables(t - t[0], z, noise=float(camera["noise_m"]))
+        runs.append(normalise(obs, nominal_height_m))
+    return {c: float(np.mean([r[c] for r in runs])) for c in COMPONENTS}
 
 
 def normalise(track_obs: dict, nominal_height_m: float) -> dict:

@@ -26,7 +26,7 @@ import pandas as pd
 
 from potatodem.datasets import read_recording
 from potatodem.diagnosis import drop_model
-from potatodem.diagnosis.tracks import track_observables
+from potatodem.diagnosis.tracks import estimate_noise, track_observables
 from potatodem.errors import DatasetError, PotatodemError
 
 TRIAL_COLUMNS = ("trial_id", "order", "elapsed_min", "release_height_mm", "face", "mass_g")
@@ -42,6 +42,7 @@ class DropObservations:
     sigma: dict[str, float]  # noise sd of each component (tracks level)
     components: tuple[str, ...]
     source: str
+    camera: dict | None = None  # tracks level: median frame rate and tracking noise
 
     @property
     def n(self) -> int:
@@ -98,7 +99,7 @@ def load_drop(dataset) -> DropObservations:
                 "release_height_mm",
             )
     by_trial = {k: g for k, g in tracks.table.groupby(tracks.table["trial_id"].astype(str))}
-    rows = []
+    rows, rates, noises = [], [], []
     for i, trial in enumerate(ids):
         if trial not in by_trial:
             raise DatasetError(
@@ -110,6 +111,9 @@ def load_drop(dataset) -> DropObservations:
         first = tracks.row_lines[int(frames.index[0])]
         if np.any(np.diff(t) <= 0):
             raise DatasetError(tracks.path, f"trial {trial!r}: repeated time stamps", first, "t_s")
+        if len(t) >= 8:
+            rates.append(1.0 / float(np.median(np.diff(t))))
+            noises.append(estimate_noise(z))
         try:
             obs = track_observables(t, z)
         except PotatodemError as exc:
@@ -132,6 +136,7 @@ def load_drop(dataset) -> DropObservations:
         sigma,
         drop_model.COMPONENTS,
         f"{len(out)} tracked drops ({trials_path.name}, {tracks_path.name})",
+        {"fps": float(np.median(rates)), "noise_m": float(np.median(noises))},
     )
 
 

@@ -18,6 +18,7 @@ it does not hold.
 
 from __future__ import annotations
 
+import math
 import re
 import shutil
 from dataclasses import asdict, dataclass, field
@@ -32,7 +33,7 @@ from potatodem.diagnosis import drop_model
 from potatodem.errors import PotatodemError
 
 E_REFERENCE = 0.78  # hertz restitution of the synthetic specimens (apparent about 0.70)
-LOG_GAMMAN_REFERENCE = 4.5  # hertz/stiffness damping of the speed-dependent case
+LOG_GAMMAN_REFERENCE = 4.3  # hertz/stiffness damping of the speed-dependent case
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,7 @@ class DropCase:
     spread: float = 0.008  # specimen sd of the contact parameter (restitution units)
     minutes_per_trial: float = 3.0
     note: str = ""
+    test = "drop"
 
     @property
     def expected_verdict(self) -> str:
@@ -62,14 +64,36 @@ class DropCase:
         )
 
 
-CASES: dict[str, DropCase] = {
+@dataclass(frozen=True)
+class InclineCase:
+    """One synthetic sliding campaign on the tilting plane."""
+
+    id: str
+    effect: str | None
+    truth: dict = field(default_factory=dict)
+    trials: int = 30
+    cut_share: float = 0.4  # share of trials resting on a cut face
+    spread: float = 0.008  # specimen sd of the static friction
+    resolution_deg: float = 0.1  # the angle ruler's reading resolution
+    minutes_per_trial: float = 3.0
+    note: str = ""
+    test = "incline"
+
+    @property
+    def expected_verdict(self) -> str:
+        return DropCase.expected_verdict.fget(self)
+
+
+CASES: dict[str, DropCase | InclineCase] = {
     c.id: c
     for c in (
         DropCase(
             "drop-speed-restitution",
             "speed-dependent-restitution",
             {"theta": LOG_GAMMAN_REFERENCE},
-            spread=0.01,
+            heights_mm=(150.0, 300.0, 450.0, 600.0, 750.0, 900.0),
+            trials_per_height=8,
+            spread=0.02,
             note="viscoelastic Hertz damping: restitution falls with impact speed",
         ),
         DropCase(
@@ -99,6 +123,20 @@ CASES: dict[str, DropCase] = {
             note="restitution falls by 0.06 per hour as the cut tubers wilt",
         ),
         DropCase("drop-null", None, note="nothing hidden"),
+        InclineCase(
+            "incline-cut-face",
+            "cut-face-contact",
+            {"flesh_friction_ratio": 1.12},
+            cut_share=0.5,
+            note="cut faces grip 12 % more than skin (sap on a fresh cut)",
+        ),
+        InclineCase(
+            "incline-session-drift",
+            "session-drift",
+            {"friction_drift": 0.05},
+            note="static friction rises by 0.05 per hour as the cut surfaces dry",
+        ),
+        InclineCase("incline-null", None, note="nothing hidden"),
         DropCase(
             "drop-null-coarse",
             None,
@@ -112,7 +150,7 @@ CASES: dict[str, DropCase] = {
 SMOKE_CASES = ("drop-frame-rate", "drop-null")
 
 
-def get_case(case_id: str) -> DropCase:
+def get_case(case_id: str) -> DropCase | InclineCase:
     if case_id not in CASES:
         raise PotatodemError(f"no synthetic case {case_id!r}; cases: {', '.join(CASES)}")
     return CASES[case_id]
@@ -150,8 +188,13 @@ def film(t_sim, z_sim, case: DropCase, rng, scale: float = 1.0, time_scale: floa
     return frames * nominal, scale * z
 
 
-def generate(case: DropCase, rig, out_dir: Path, seed: int = 0, report=lambda line: None):
-    """Write the case's dataset (``out_dir/dataset``) and answer key (``out_dir/answer.json``)."""
+def generate(case, rig, out_dir: Path, seed: int = 0, report=lambda line: None):
+    """Write the case's dataset (``out_dir/dataset``) and answer key (``out_dir/answer.json``).
+
+    ``rig``: a :class:`potatodem.diagnosis.drop_model.DropRig` for a drop case, an
+    :class:`potatodem.diagnosis.incline_diag.InclineRigDiag` for an incline case."""
+    if isinstance(case, InclineCase):
+        return generate_incline(case, rig, out_dir, seed, report)
     rng = np.random.default_rng([seed, sum(map(ord, case.id))])
     plan = _trial_plan(case, rng)
     truth = dict(case.truth)
@@ -192,6 +235,7 @@ def generate(case: DropCase, rig, out_dir: Path, seed: int = 0, report=lambda li
     concealment = check_concealed(rig, observed)
     answer = {
         "case": case.id,
+        "test": "drop",
         "effect": case.effect,
         "kind": None if case.effect is None else case.expected_verdict,
         "expected_verdict": case.expected_verdict,
@@ -219,7 +263,7 @@ def check_concealed(rig, observed) -> dict:
     calibration) and compare every mean with its sd."""
     table = observed.table
     heights = np.sort(table["height_m"].unique())
-    grid = rig.grid(drop_model.BASE, heights)
+    grid = rig.grid(drop_model.BASE, heights, observed.camera)
     means = table.groupby("height_m")["rebound_mm"].agg(["mean", "std", "count"])
     h = means.index.to_numpy(float)
     # the campaign's replicate sd: pooled relative scatter times each mean (a 4-5 drop
@@ -303,7 +347,92 @@ def write_dataset(case: DropCase, source, plan: pd.DataFrame, tracks, out: Path)
     return out
 
 
-def describe(case: DropCase) -> str:
+def generate_incline(case: InclineCase, rig, out_dir: Path, seed: int, report):
+    """Sliding trials, each its own LIGGGHTS run at the specimen's friction (a cut face's
+    friction on the skin-down clump, as the diagnosis models it), read to the ruler's
+    resolution."""
+    rng = np.random.default_rng([seed, sum(map(ord, case.id))])
+    n = case.trials
+    order = rng.permutation(n)
+    plan = (
+        pd.DataFrame(
+            {
+                "trial_id": [f"S{i + 1:03d}" for i in range(n)],
+                "mode": "sliding",
+                "order": order + 1,
+                "elapsed_min": order * case.minutes_per_trial,
+                "face": np.where(rng.uniform(size=n) < case.cut_share, "cut", "skin"),
+                "mass_g": np.round(rng.normal(45.0, 4.0, n), 1),
+            }
+        )
+        .sort_values("order")
+        .reset_index(drop=True)
+    )
+    truth = dict(case.truth)
+    mu_ref = float(rig.dataset.get("contact.potato_steel_friction"))
+    hours = plan["elapsed_min"].to_numpy() / 60.0
+    mu = mu_ref + truth.get("friction_drift", 0.0) * (hours - hours.mean())
+    mu = mu + rng.normal(0.0, case.spread, n)
+    cut = (plan["face"] == "cut").to_numpy()
+    mu = np.where(cut, mu * truth.get("flesh_friction_ratio", 1.0), mu)
+    report(f"synth {case.id}: {n} LIGGGHTS sliding runs")
+    outcomes = rig.run(mu)
+    onset = []
+    for o in outcomes:
+        obs = o.result["observables"]
+        if not obs["onset"]:
+            raise PotatodemError(f"synth {case.id}: a trial did not slide (run {o.run_dir.name})")
+        onset.append(round(obs["onset_angle_deg"] / case.resolution_deg) * case.resolution_deg)
+    plan["onset_deg"] = np.round(onset, 3)
+    out = out_dir / "dataset"
+    if out.exists():
+        shutil.rmtree(out)
+    shutil.copytree(rig.dataset.root, out, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
+    header = f"# Synthetic sliding trials '{case.id}' (potatodem synth): LIGGGHTS runs\n"
+    write_text_atomic(out / "recordings" / "incline_trials.csv", header + plan.to_csv(index=False))
+    toml = (out / "dataset.toml").read_text()
+    toml = re.sub(r'(?m)^name = "[^"]*"', f'name = "synth-{case.id}"', toml, count=1)
+    toml = toml.replace(
+        'recording = "recordings/incline.csv"\n',
+        'recording = "recordings/incline.csv"\ntrials = "recordings/incline_trials.csv"\n',
+        1,
+    )
+    write_text_atomic(out / "dataset.toml", toml)
+    mean, sd = float(np.mean(onset)), float(np.std(onset, ddof=1))
+    concealment = {
+        "headline": "mean sliding onset angle",
+        "mean_onset_deg": mean,
+        "sd_deg": sd,
+        "conventional_friction": float(math.tan(math.radians(mean))),
+        "worst_sd": 0.0,
+        "concealed": True,
+        "note": "one friction fitted to the mean onset matches it exactly: only the residual "
+        "structure (by face, by session time) gives an effect away",
+    }
+    answer = {
+        "case": case.id,
+        "test": "incline",
+        "effect": case.effect,
+        "expected_verdict": case.expected_verdict,
+        "truth": truth,
+        "seed": seed,
+        "protocol": {k: v for k, v in asdict(case).items() if k != "truth"},
+        "specimen_friction": [float(v) for v in mu],
+        "runs": [o.run_dir.name for o in outcomes],
+        "concealment": concealment,
+    }
+    write_json_atomic(out_dir / "answer.json", answer)
+    return out, answer
+
+
+def describe(case) -> str:
+    if isinstance(case, InclineCase):
+        hidden = (
+            "nothing hidden"
+            if case.effect is None
+            else f"{case.effect} ({', '.join(f'{k}={v:g}' for k, v in case.truth.items())})"
+        )
+        return f"{case.id}: {hidden}; {case.trials} sliding trials; {case.note}"
     hidden = (
         "nothing hidden"
         if case.effect is None
