@@ -198,3 +198,80 @@ def test_summary_level_cannot_test_camera_effects():
     why = problem.applicable()
     assert why["camera-scale"] and why["frame-rate"] and why["session-drift"]
     assert why["height-datum"] is None and why["speed-dependent-restitution"] is None
+
+
+# -- the tilting plane ----------------------------------------------------------------------
+
+
+def incline_obs(params, seed=0, n=30, cut_share=0.5, spread_deg=0.4):
+    from potatodem.diagnosis import incline_diag
+
+    rng = np.random.default_rng(seed)
+    order = np.arange(1, n + 1)
+    table = pd.DataFrame(
+        {
+            "trial_id": [f"S{i}" for i in order],
+            "order": order,
+            "elapsed_min": (order - 1) * 3.0,
+            "face": np.where(rng.uniform(size=n) < cut_share, "cut", "skin"),
+            "mass_g": rng.normal(45, 4, n),
+        }
+    )
+    table["hours"] = table["elapsed_min"] / 60
+    table["release_height_mm"] = 0.0
+    table["onset"] = 0.0
+    obs = DropObservations("trials", table, {"onset": 1.0}, ("onset",), "test")
+    problem = incline_diag.InclineProblem(obs, INCLINE_GRIDS, np.random.default_rng(seed), 99)
+    effects = tuple(k for k in ("session-drift", "cut-face-contact") if k in params)
+    x = [params.get("theta", 0.445)] + [params[k] for k in effects]
+    onset = problem.predict(effects, np.array(x))["onset"]
+    table["onset"] = np.round(onset + rng.normal(0, spread_deg, n), 1)
+    table["onset_deg"] = table["onset"]
+    obs.sigma["onset"] = incline_diag.successive_noise(table)
+    return problem
+
+
+def _onset_grid():
+    from potatodem.diagnosis import incline_diag
+
+    mu = np.array(incline_diag.FRICTION_GRID)
+    return incline_diag.OnsetGrid(incline_diag.COULOMB, mu, np.degrees(np.arctan(mu)) + 0.1, [])
+
+
+INCLINE_GRIDS = {"coulomb": _onset_grid()}
+
+
+@pytest.mark.parametrize(
+    "params,expected",
+    [
+        ({"cut-face-contact": 1.12}, "cut-face-contact"),
+        ({"session-drift": 0.05}, "session-drift"),
+        ({}, None),
+    ],
+)
+def test_the_incline_diagnosis_finds_face_and_drift_and_nothing_in_a_null(params, expected):
+    problem = incline_obs(params, seed=4)
+    sel = drop_diag.select(problem)
+    if expected is None:
+        assert sel["accepted"] == []
+    else:
+        assert sel["accepted"][:1] == [expected], sel["candidates"]
+        truth = params[expected]
+        cand = next(c for c in sel["candidates"] if c["id"] == expected)
+        (p,) = cand["parameters"].values()
+        lo, hi = p["interval_95"]
+        assert lo <= truth <= hi
+
+
+def test_incline_noise_ignores_drift_and_face_differences():
+    from potatodem.diagnosis import incline_diag
+
+    t = pd.DataFrame(
+        {
+            "order": np.arange(20),
+            "face": ["skin", "cut"] * 10,
+            "onset_deg": np.arange(20) * 0.5 + np.where(np.arange(20) % 2, 3.0, 0.0),
+        }
+    )
+    # successive differences within a face are a constant 1.0 deg: sd 1/sqrt(2)
+    assert incline_diag.successive_noise(t) == pytest.approx(1 / np.sqrt(2), rel=1e-9)

@@ -86,7 +86,7 @@ PRESETS = {
         hopper_discharge_tubers=20,
         hopper_flow_tubers=40,
         hopper_simulated_s=60.0,
-        hopper_replicates=3,
+        hopper_replicates=5,
     ),
     "paper": Preset(
         name="paper",

@@ -26,12 +26,22 @@ def _param_text(name: str, p: dict) -> str:
         "scale_factor": "camera scale factor",
         "time_scale_factor": "time-base factor",
         "drift": "restitution drift per hour",
+        "friction_drift": "static friction drift per hour",
+        "flesh_friction_ratio": "cut-face over skin friction",
     }.get(name, name)
 
     def f(v):
         return "open" if v is None else f"{v * scale:.4g}"
 
     return f"{label} {p['value'] * scale:.4g}{unit} [{f(lo)}, {f(hi)}]"
+
+
+def _detectable_text(effect: str, value: float) -> str:
+    if effect == "height-datum":
+        return f"{value * 1000:.2g} mm"
+    if effect == "session-drift":
+        return f"{value:.2g} per hour"
+    return f"{value * 100:.2g} %"  # a factor's departure from 1
 
 
 def verdict_of(selection: dict) -> str:
@@ -85,8 +95,7 @@ def statement(selection: dict, problem: drop_diag.Problem) -> str:
         else:
             lines.append("No evidence of missing physics.")
         det = [
-            f"{k} {v * (1000 if k == 'height-datum' else 1):.3g}"
-            + (" mm" if k == "height-datum" else "")
+            f"{k} {_detectable_text(k, v)}"
             for k, v in selection["smallest_detectable"].items()
             if v is not None
         ]
