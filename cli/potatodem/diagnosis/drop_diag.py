@@ -170,7 +170,19 @@ class Problem:
         params["hours_ref"] = float(self.obs.table["hours"].mean())
         return drop_model.predict(grid, params, table["height_m"], table["hours"])
 
-    def _residuals(self, effects, x, data, rows) -> tuple[np.ndarray, dict]:
+    def _whitener(self) -> np.ndarray | None:
+        """Inverse Cholesky factor of the components' correlation matrix (trial level), or
+        None for one component. A specimen's own restitution moves its speed ratio and its
+        rebound together: whitening keeps the two from counting the same scatter twice."""
+        if "whitener" not in self._cache:
+            corr = getattr(self.obs, "correlation", None)
+            w = None
+            if corr is not None and len(self.obs.components) > 1:
+                w = np.linalg.inv(np.linalg.cholesky(np.asarray(corr, float)))
+            self._cache["whitener"] = w
+        return self._cache["whitener"]
+
+    def _standardised(self, effects, x, data, rows) -> tuple[dict, dict]:
         pred = self.predict(effects, x, rows)
         z = {}
         for c in self.obs.components:
@@ -179,7 +191,16 @@ class Problem:
             if not np.isscalar(s) and rows is not None:
                 s = s[rows]
             z[c] = (y - pred[c]) / s
-        return np.concatenate([z[c] for c in self.obs.components]), pred
+        return z, pred
+
+    def _residuals(self, effects, x, data, rows) -> tuple[np.ndarray, dict]:
+        """Whitened residuals (their squares sum to chi-square) and the predictions."""
+        z, pred = self._standardised(effects, x, data, rows)
+        w = self._whitener()
+        stacked = np.column_stack([z[c] for c in self.obs.components])
+        if w is not None:
+            stacked = stacked @ w.T
+        return stacked.T.ravel(), pred
 
     def bounds(self, effects):
         grid, names = self.structure(effects)
@@ -233,11 +254,7 @@ class Problem:
                 best = (cost, sol.x)
         x = full(best[1])
         r, pred = self._residuals(effects, x, data, rows)
-        zs, start = {}, 0
-        m = len(r) // len(self.obs.components)
-        for c in self.obs.components:
-            zs[c] = r[start : start + m]
-            start += m
+        zs, _ = self._standardised(effects, x, data, rows)
         return Fit(effects, names, x, float(np.sum(r**2)), len(r), pred, zs)
 
     # ------------------------------------------------------------------ views
@@ -311,11 +328,13 @@ class Problem:
 
     def simulate(self, fit: Fit) -> dict:
         """Recording-noise replicate of the fitted model's predictions."""
-        out = {}
-        for c in self.obs.components:
-            s = self.sigma(c)
-            out[c] = fit.pred[c] + s * self.rng.standard_normal(len(fit.pred[c]))
-        return out
+        comps = self.obs.components
+        n = len(fit.pred[comps[0]])
+        noise = self.rng.standard_normal((n, len(comps)))
+        w = self._whitener()
+        if w is not None:  # correlated across components as the recordings are
+            noise = noise @ np.linalg.inv(w).T
+        return {c: fit.pred[c] + self.sigma(c) * noise[:, i] for i, c in enumerate(comps)}
 
     def locate(self, fit: Fit, keys=None) -> list[dict]:
         """The views of ``fit`` with bootstrap p-values and Holm-adjusted p-values."""

@@ -43,6 +43,7 @@ class DropObservations:
     components: tuple[str, ...]
     source: str
     camera: dict | None = None  # tracks level: median frame rate and tracking noise
+    correlation: np.ndarray | None = None  # tracks level: the components' within-height one
 
     @property
     def n(self) -> int:
@@ -130,6 +131,7 @@ def load_drop(dataset) -> DropObservations:
     out["height_m"] = out["release_height_mm"] / 1000.0
     out["hours"] = out["elapsed_min"] / 60.0
     sigma = noise_sd(out, drop_model.COMPONENTS)
+    correlation = noise_correlation(out, drop_model.COMPONENTS)
     return DropObservations(
         "tracks",
         out,
@@ -137,6 +139,7 @@ def load_drop(dataset) -> DropObservations:
         drop_model.COMPONENTS,
         f"{len(out)} tracked drops ({trials_path.name}, {tracks_path.name})",
         {"fps": float(np.median(rates)), "noise_m": float(np.median(noises))},
+        correlation,
     )
 
 
@@ -155,6 +158,22 @@ def noise_sd(table: pd.DataFrame, components, by: str = "release_height_mm") -> 
         ss = sum(float(((g - g.mean()) ** 2).sum()) for g in groups)
         out[c] = max(np.sqrt(ss / dof), 1e-6)
     return out
+
+
+def noise_correlation(table: pd.DataFrame, components, by: str = "release_height_mm"):
+    """Pooled within-height correlation matrix of the components (a specimen's own
+    restitution moves its speed ratio and rebound together), shrunk 10 % towards the
+    identity so that it stays well conditioned."""
+    centred = []
+    for _, g in table.groupby(by):
+        if len(g) > 1:
+            x = g[list(components)].to_numpy(float)
+            centred.append(x - x.mean(axis=0))
+    x = np.vstack(centred)
+    cov = x.T @ x / max(1, len(x) - len(centred))
+    sd = np.sqrt(np.clip(np.diag(cov), 1e-24, None))
+    corr = cov / np.outer(sd, sd)
+    return 0.9 * corr + 0.1 * np.eye(len(components))
 
 
 def _summary(dataset) -> DropObservations:

@@ -92,8 +92,8 @@ CASES: dict[str, DropCase | InclineCase] = {
             "speed-dependent-restitution",
             {"theta": LOG_GAMMAN_REFERENCE},
             heights_mm=(150.0, 300.0, 450.0, 600.0, 750.0, 900.0),
-            trials_per_height=10,
-            spread=0.025,
+            trials_per_height=12,
+            spread=0.023,
             note="viscoelastic Hertz damping: restitution falls with impact speed",
         ),
         DropCase(
