@@ -100,3 +100,16 @@ def test_synth_lists_its_cases():
 
 def test_synth_refuses_an_unknown_case():
     assert_one_line_error(potatodem("synth", "drop-gremlins"), "no synthetic case")
+
+
+def test_noise_correlation_is_pooled_within_heights_and_shrunk():
+    from potatodem.diagnosis.recordings import noise_correlation
+
+    rng = np.random.default_rng(0)
+    h = np.repeat([300.0, 500.0], 50)
+    a = rng.normal(size=100) + h / 100  # the heights' offsets must not count
+    table = pd.DataFrame({"release_height_mm": h, "a": a, "b": 2 * a, "c": rng.normal(size=100)})
+    corr = noise_correlation(table, ("a", "b", "c"))
+    assert corr[0, 1] == pytest.approx(0.9, abs=1e-9)  # perfectly correlated, shrunk 10 %
+    assert abs(corr[0, 2]) < 0.25
+    assert np.allclose(np.diag(corr), 1.0)

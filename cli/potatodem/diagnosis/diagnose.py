@@ -314,6 +314,7 @@ def diagnose_dataset(
             "alpha_holm": drop_diag.ALPHA,
             "bootstrap": bootstrap,
             "tie_bic": drop_diag.TIE_BIC,
+            "resolved_fraction": drop_diag.RESOLVED_FRACTION,
         },
         "dataset": dataset.name,
         "preset": preset.name,

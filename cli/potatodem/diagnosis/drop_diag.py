@@ -34,6 +34,11 @@ GATE_HELDOUT = 0.30
 ALPHA = 0.05
 CHI2_95 = stats.chi2.ppf(0.95, 1)
 TIE_BIC = 2.0
+# a triggering view counts as resolved when it is no longer significant, or when the
+# candidate removed all but this fraction of its statistic (what remains is below the
+# simulation's own precision, e.g. a 0.02 % drop-height bias from frame sampling, and is
+# still shown in the views after the fit)
+RESOLVED_FRACTION = 0.05
 
 # candidate id -> (kind of change, what it changes)
 EXTRA = {
@@ -536,7 +541,7 @@ def select(problem: Problem, report=lambda line: None) -> dict:
     applicable = problem.applicable()
     accepted: list[str] = []
     current = base
-    triggers = {tuple(r["key"]) for r in located if r["significant"]}
+    triggers = {tuple(r["key"]): r["statistic"] for r in located if r["significant"]}
     rounds = []
     ties = []
     while True:
@@ -581,8 +586,13 @@ def select(problem: Problem, report=lambda line: None) -> dict:
             if not excludes_off:
                 reasons.append("its parameter's 95 % interval includes 'off'")
             if not reasons:
-                after_views = problem.locate(f, keys=triggers) if triggers else []
-                still = [r for r in after_views if r["significant"]]
+                after_views = problem.locate(f, keys=set(triggers)) if triggers else []
+                still = [
+                    r
+                    for r in after_views
+                    if r["significant"]
+                    and r["statistic"] > RESOLVED_FRACTION * triggers[tuple(r["key"])]
+                ]
                 if still:
                     reasons.append(
                         "the views that triggered the search stay significant: "
@@ -619,7 +629,7 @@ def select(problem: Problem, report=lambda line: None) -> dict:
         accepted.append(top["id"])
         current = top["_fit"]
         located_now = problem.locate(current, keys=None)
-        triggers = {tuple(r["key"]) for r in located_now if r["significant"]}
+        triggers = {tuple(r["key"]): r["statistic"] for r in located_now if r["significant"]}
         if len(accepted) >= 3:
             break
 
