@@ -560,7 +560,10 @@ from potatodem import cli_report  # noqa: E402
 cli_report.register()
 from potatodem import cli_diagnose  # noqa: E402
 
-cli_diagnose.register()
+# a process that imported cli_diagnose first reaches this line before cli_diagnose has
+# defined register(); cli_diagnose then registers itself when it finishes loading
+if hasattr(cli_diagnose, "register"):
+    cli_diagnose.register()
 
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -161,3 +161,6 @@ def register() -> None:
         main.add_command(diagnose_command)
     if "synth" not in main.commands:
         main.add_command(synth_command)
+
+
+register()  # idempotent; covers a process that imported this module before potatodem.cli
