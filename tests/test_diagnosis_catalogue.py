@@ -107,13 +107,14 @@ def test_cli_list_effects(cli):
     assert result.output == catalogue_text()
 
 
-def test_cli_diagnose_dataset_is_a_clear_refusal(cli):
-    result = CliRunner().invoke(cli, ["diagnose", "dutch15"])
+def test_cli_diagnose_refuses_an_unknown_test_in_one_line(cli, tmp_path):
+    result = CliRunner().invoke(
+        cli, ["diagnose", "dutch15", "--tests", "guide", "--out", str(tmp_path)]
+    )
     assert result.exit_code == 2
     lines = result.output.strip().splitlines()
     assert len(lines) == 1
-    assert "not available in this version" in lines[0]
-    assert f"{len(CATALOGUE)} candidate effects" in lines[0]
+    assert "no test 'guide'" in lines[0]
 
 
 def test_cli_diagnose_without_arguments_is_a_usage_error(cli):
