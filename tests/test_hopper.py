@@ -426,9 +426,10 @@ def test_a_bad_test_name_in_the_recording_names_its_line(tmp_path):
 def test_the_quick_protocol_says_how_it_departs_from_the_study(dutch15):
     protocol = workflow.HopperProtocol.from_dataset(dutch15, get_preset("quick"))
     assert protocol.voltages_v == (110, 120, 130, 140, 150, 160, 170)
-    assert protocol.discharge_tubers == protocol.flow_tubers < 60
+    assert (protocol.discharge_tubers, protocol.flow_tubers) == (20, 40)
+    assert protocol.replicates == 5 and protocol.simulated_s == 60
     text = " ".join(protocol.scaled)
-    assert "the study: 60 and 120" in text and "same runs" in text and "(the study: 60 s)" in text
+    assert "the study: 60 and 120" in text and "same runs" not in text
     paper = workflow.HopperProtocol.from_dataset(dutch15, get_preset("paper"))
     assert (paper.discharge_tubers, paper.flow_tubers, paper.replicates) == (60, 120, 5)
     assert paper.simulated_s == 60 and paper.scaled == ()
@@ -453,9 +454,10 @@ def test_the_cost_is_estimated_before_any_run(dutch15, tmp_path):
     protocol = workflow.HopperProtocol.from_dataset(dutch15, preset)
     specs = workflow.HopperCampaign.build(dutch15, preset, protocol).specs()
     cost = workflow.cost_estimate(RunStore(tmp_path / "runs"), specs)
-    assert cost["to_run"] == cost["runs"] == 14 and cost["reused"] == 0
-    # every run is bounded by its time limit: at least 50 s simulated at ~1e-4 s a step
-    assert cost["at_most_core_s"] > 14 * 50 / 1e-4 * hopper.step_cost_s(100, 300)
+    # 7 voltages x 5 replicates x 2 tests (20 and 40 tubers: separate runs)
+    assert cost["to_run"] == cost["runs"] == 70 and cost["reused"] == 0
+    # every run is bounded by its time limit: at least 60 s simulated at ~1e-4 s a step
+    assert cost["at_most_core_s"] > 70 * 60 / 1e-4 * hopper.step_cost_s(100, 300)
     assert 0.1 < cost["per_simulated_second_s"] < 20
 
 
