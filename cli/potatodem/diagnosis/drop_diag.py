@@ -520,14 +520,6 @@ class Problem:
         return min(found) if found else None
 
 
-def _describe_value(name: str, value: float, grid_model) -> str:
-    if name == "theta":
-        return grid_model.describe(value)
-    unit = {"datum_offset": " mm", "drift": " per hour"}.get(name, "")
-    shown = value * 1000 if name == "datum_offset" else value
-    return f"{name} {shown:.4g}{unit}"
-
-
 def select(problem: Problem, report=lambda line: None) -> dict:
     """Baseline, located mismatches, candidates through the gate, the accepted effects."""
     base = problem.fit(())
@@ -560,7 +552,7 @@ def select(problem: Problem, report=lambda line: None) -> dict:
             after = problem.heldout(effects, problem.affects[cand], cand)
             b, a = before["rms_bias_z"], after["rms_bias_z"]
             improvement = 1.0 - a / b if b > 0 else 0.0
-            grid, names = problem.structure(effects)
+            _, names = problem.structure(effects)
             new = [n for n in names if n not in problem.structure(current.effects)[1]] or ["theta"]
             params = {}
             inside, excludes_off = True, True

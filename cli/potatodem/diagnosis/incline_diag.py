@@ -106,15 +106,6 @@ class InclineRigDiag:
         specs = [self.rig.spec(float(mu), 0, 0.0) for mu in frictions]
         return execute(self.store, specs, workers=self.workers, report=self.report)
 
-    def onsets(self, frictions) -> np.ndarray:
-        out = []
-        for mu, o in zip(frictions, self.run(frictions), strict=True):
-            obs = o.result["observables"]
-            if not obs["onset"]:
-                raise PotatodemError(f"friction {mu:.3f}: no sliding onset up to the plane's limit")
-            out.append(obs["onset_angle_deg"])
-        return np.array(out)
-
     def grid(self) -> OnsetGrid:
         theta = np.array(COULOMB.grid, dtype=float)
         outcomes = self.run(theta)

@@ -147,7 +147,6 @@ CASES: dict[str, DropCase | InclineCase] = {
         ),
     )
 }
-SMOKE_CASES = ("drop-frame-rate", "drop-null")
 
 
 def get_case(case_id: str) -> DropCase | InclineCase:
