@@ -25,7 +25,7 @@ sys.path.insert(0, str(ROOT / "cli"))
 
 from potatodem.campaign import RunStore, write_json_atomic  # noqa: E402
 from potatodem.datasets import load_dataset  # noqa: E402
-from potatodem.diagnosis import drop_model, incline_diag, synth  # noqa: E402
+from potatodem.diagnosis import drop_model, guide_diag, incline_diag, synth  # noqa: E402
 from potatodem.diagnosis.diagnose import diagnose_dataset  # noqa: E402
 from potatodem.errors import PotatodemError  # noqa: E402
 from potatodem.presets import get_preset  # noqa: E402
@@ -90,6 +90,7 @@ def main(argv=None) -> int:
     rigs = {
         "drop": drop_model.DropRig(base, preset, store, args.workers),
         "incline": incline_diag.InclineRigDiag(base, preset, store, args.workers),
+        "guide": guide_diag.GuideRigDiag(base, preset, store, args.workers),
     }
     rows = []
     started = time.perf_counter()
@@ -119,8 +120,15 @@ def main(argv=None) -> int:
             row.update({"synth_s": t1 - t0, "diagnose_s": time.perf_counter() - t1})
             rows.append(row)
             print(json.dumps(row), flush=True)
+            # after every case-seed, so that a stopped benchmark keeps its rows
+            write_json_atomic(
+                args.out / args.preset / "score.json",
+                {"rows": rows, "wall_s": time.perf_counter() - started, "complete": False},
+            )
     total = time.perf_counter() - started
-    write_json_atomic(args.out / args.preset / "score.json", {"rows": rows, "wall_s": total})
+    write_json_atomic(
+        args.out / args.preset / "score.json", {"rows": rows, "wall_s": total, "complete": True}
+    )
     print()
     print(table(rows, args.preset, total))
     return 0

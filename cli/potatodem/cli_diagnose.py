@@ -122,7 +122,7 @@ def synth_command(case, list_cases, out, seed, source, preset, runs, workers, qu
     (or none), with its answer key beside it."""
     from potatodem.campaign import RunStore
     from potatodem.datasets import load_dataset
-    from potatodem.diagnosis import drop_model, incline_diag, synth
+    from potatodem.diagnosis import drop_model, guide_diag, incline_diag, synth
     from potatodem.presets import get_preset
 
     if list_cases:
@@ -134,7 +134,11 @@ def synth_command(case, list_cases, out, seed, source, preset, runs, workers, qu
     spec = synth.get_case(case)
     base = load_dataset(source)
     folder = out if out is not None else Path("potatodem-results") / "synth" / f"{case}-{seed}"
-    rig_class = drop_model.DropRig if spec.test == "drop" else incline_diag.InclineRigDiag
+    rig_class = {
+        "drop": drop_model.DropRig,
+        "guide": guide_diag.GuideRigDiag,
+        "incline": incline_diag.InclineRigDiag,
+    }[spec.test]
     rig = rig_class(
         base, get_preset(preset), RunStore(_runs_dir(runs)), workers, _quiet if quiet else _stderr
     )
@@ -144,6 +148,11 @@ def synth_command(case, list_cases, out, seed, source, preset, runs, workers, qu
         click.echo(
             f"{case}: conventional restitution {c['conventional_restitution']:.3f} matches "
             f"every mean rebound within {c['worst_sd']:.2f} sd (concealed)"
+        )
+    elif spec.test == "guide":
+        click.echo(
+            f"{case}: conventional restitution {c['conventional_restitution']:.3f} matches "
+            f"every mean target rise within {c['worst_sd']:.2f} sd (concealed)"
         )
     else:
         click.echo(

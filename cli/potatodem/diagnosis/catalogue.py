@@ -426,7 +426,8 @@ CATALOGUE: tuple[Effect, ...] = (
             "Deck change: the model uses one clump per class at the dataset's mean size. Build "
             "the tested specimen instead: `fix tuber all particletemplate/multisphere ... "
             "density constant RHO ... scale S` with S from the specimen's dimensions and RHO "
-            "from its mass."
+            "from its mass. In the guide (two spheres): `set atom 2 density RHO2` gives the "
+            "struck sphere the target's mass."
         ),
         parameters=(
             Parameter(
@@ -446,6 +447,25 @@ CATALOGUE: tuple[Effect, ...] = (
                 1.0,
                 "typical: specimen over class-mean mass",
                 deviation=True,
+            ),
+            Parameter(
+                "target_mass_ratio",
+                "-",
+                0.7,
+                1.3,
+                1.0,
+                "typical: two tubers of one grade within +-30 % (guide: the struck tuber's "
+                "mass over the striker's when the pair was not weighed)",
+                deviation=True,
+            ),
+            Parameter(
+                "mass_coupling",
+                "-",
+                0.0,
+                1.5,
+                0.0,
+                "physical bound: 1 when the collision follows the weighed masses, 0 for the "
+                "model's equal spheres (guide, weighed pairs: mass ratio = weighed ratio**k)",
             ),
         ),
         signature=(

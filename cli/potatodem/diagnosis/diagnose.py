@@ -28,6 +28,8 @@ def _param_text(name: str, p: dict) -> str:
         "drift": "restitution drift per hour",
         "friction_drift": "static friction drift per hour",
         "flesh_friction_ratio": "cut-face over skin friction",
+        "target_mass_ratio": "target over striker mass",
+        "mass_coupling": "coupling to the weighed mass ratio",
     }.get(name, name)
 
     def f(v):
@@ -156,14 +158,18 @@ def residual_plot(problem, selection, path: Path) -> Path:
     fig, axes = plt.subplots(1, len(comps), figsize=(3.2 * len(comps), 3.2), squeeze=False)
     xcol, xlabel = (
         ("release_height_mm", "release height (mm)")
-        if problem.test == "drop"
+        if problem.test in ("drop", "guide")
         else ("order", "trial (acquisition order)")
     )
     x = problem.obs.table[xcol].to_numpy(float)
     base, final = selection["baseline"], selection["final"]
     rng = np.random.default_rng(0)
     jitter = (
-        rng.uniform(-6, 6, len(x)) if problem.test == "drop" else rng.uniform(-0.15, 0.15, len(x))
+        rng.uniform(-6, 6, len(x))
+        if problem.test == "drop"
+        else rng.uniform(-1.5, 1.5, len(x))
+        if problem.test == "guide"
+        else rng.uniform(-0.15, 0.15, len(x))
     )
     for ax, c in zip(axes[0], comps, strict=True):
         ax.axhline(0, color="0.6", lw=0.8)
@@ -191,7 +197,7 @@ def _views_json(rows):
     return [{k: v for k, v in r.items() if k != "key"} for r in rows]
 
 
-TESTS = ("drop", "incline")
+TESTS = ("drop", "guide", "incline")
 
 
 def _test_result(problem, selection, confirmation, plot: Path, extra: dict) -> dict:
@@ -227,7 +233,7 @@ def _test_result(problem, selection, confirmation, plot: Path, extra: dict) -> d
         "observations": {
             "level": problem.obs.level,
             "source": problem.obs.source,
-            "noise_sd": problem.obs.sigma,
+            "noise_sd": problem.noise_profile(),
             "camera": problem.obs.camera,
             "trials": int(len(problem.obs.table)),
         },
@@ -258,7 +264,7 @@ def diagnose_dataset(
 ) -> dict:
     """Diagnose every single-body test of ``dataset`` that has recordings to diagnose (or
     the ``tests`` named), one combined verdict."""
-    from potatodem.diagnosis import incline_diag
+    from potatodem.diagnosis import guide_diag, incline_diag
     from potatodem.errors import PotatodemError
 
     started = time.perf_counter()
@@ -282,6 +288,15 @@ def diagnose_dataset(
         confirmation = confirm(problem, rig, selection, report)
         plot = residual_plot(problem, selection, out_dir / "residuals.png")
         per_test["drop"] = _test_result(problem, selection, confirmation, plot, {})
+    if "guide" in wanted:
+        problem, rig = guide_diag.guide_problem(
+            dataset, preset, store, workers, rng, bootstrap, report
+        )
+        if problem is not None:
+            selection = drop_diag.select(problem, report)
+            confirmation = guide_diag.confirm(problem, rig, selection, report)
+            plot = residual_plot(problem, selection, out_dir / "residuals-guide.png")
+            per_test["guide"] = _test_result(problem, selection, confirmation, plot, {})
     if "incline" in wanted:
         problem, _ = incline_diag.incline_problem(
             dataset, preset, store, workers, rng, bootstrap, report

@@ -2,7 +2,7 @@
 
 1. Baseline: the ``hertz`` contact with one restitution, refitted to the recordings by
    weighted least squares (the residuals are in units of the recording noise,
-   :func:`potatodem.diagnosis.recordings.noise_sd`).
+   :func:`potatodem.diagnosis.recordings.noise_sd`, which varies with release height).
 2. Locate: residual views — each component against release height (trend, and per-height
    homogeneity: one parameter for every height), session time, landing face, specimen mass,
    and its mean level — each with a parametric-bootstrap p-value (the fitted model plus
@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize, stats
 
-from potatodem.diagnosis import drop_model
+from potatodem.diagnosis import drop_model, recordings
 from potatodem.diagnosis.catalogue import get_effect
 from potatodem.diagnosis.recordings import DropObservations
 
@@ -167,6 +167,17 @@ class Problem:
         if self.obs.level == "summary":
             return self.obs.table["rebound_sigma"].to_numpy(float)
         return self.obs.sigma[c]
+
+    def noise_profile(self) -> dict:
+        """The noise sd the statistics use: per component, by release height (tracks) or
+        one value (a scalar sd)."""
+        out = {}
+        for c, s in self.obs.sigma.items():
+            if np.isscalar(s):
+                out[c] = float(s)
+        if len(out) == len(self.obs.sigma):
+            return out
+        return recordings.noise_profile(self.obs.table, self.obs.sigma)
 
     def predict(self, effects, x, rows=None) -> dict:
         grid, names = self.structure(effects)

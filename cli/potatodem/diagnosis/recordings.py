@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.optimize import minimize_scalar
 
 from potatodem.datasets import read_recording
 from potatodem.diagnosis import drop_model
@@ -39,7 +40,7 @@ class DropObservations:
 
     level: str  # "tracks" | "summary"
     table: pd.DataFrame  # one row per trial (tracks) or per height (summary)
-    sigma: dict[str, float]  # noise sd of each component (tracks level)
+    sigma: dict[str, np.ndarray]  # each trial's noise sd of each component (tracks level)
     components: tuple[str, ...]
     source: str
     camera: dict | None = None  # tracks level: median frame rate and tracking noise
@@ -131,7 +132,7 @@ def load_drop(dataset) -> DropObservations:
     out["height_m"] = out["release_height_mm"] / 1000.0
     out["hours"] = out["elapsed_min"] / 60.0
     sigma = noise_sd(out, drop_model.COMPONENTS)
-    correlation = noise_correlation(out, drop_model.COMPONENTS)
+    correlation = noise_correlation(out, drop_model.COMPONENTS, sigma)
     return DropObservations(
         "tracks",
         out,
@@ -143,34 +144,79 @@ def load_drop(dataset) -> DropObservations:
     )
 
 
-def noise_sd(table: pd.DataFrame, components, by: str = "release_height_mm") -> dict[str, float]:
-    """Pooled within-height sd of each component (replicate scatter: tracking noise and
-    specimen-to-specimen spread), the noise the residual statistics are calibrated on."""
+def noise_sd(
+    table: pd.DataFrame, components, by: str = "release_height_mm"
+) -> dict[str, np.ndarray]:
+    """Each trial's noise sd of each component (replicate scatter: tracking noise and
+    specimen-to-specimen spread), the noise the residual statistics are calibrated on.
+
+    The scatter is not the same at every release height: a short fall gives the camera few
+    frames, so a 100 mm drop's fitted impact speed scatters ten times more (relative to
+    sqrt(2gH)) than a 1 m drop's. Within-height variances are pooled through a power law
+    in the height, sd = a * H**b, fitted by maximum likelihood to the groups' squared
+    deviations (:func:`_power_law_sd`); with replicates at one height only, sd is constant."""
+    keys = table[by].to_numpy(float)
     out = {}
     for c in components:
-        groups = [g[c].to_numpy(float) for _, g in table.groupby(by) if len(g) > 1]
-        dof = sum(len(g) - 1 for g in groups)
-        if dof < 2:
+        groups = [(float(k), g[c].to_numpy(float)) for k, g in table.groupby(by) if len(g) > 1]
+        dof = np.array([len(g) - 1 for _, g in groups], float)
+        if dof.sum() < 2:
             raise PotatodemError(
                 "the drop trials need at least two drops at some release height to "
                 "estimate the recording noise"
             )
-        ss = sum(float(((g - g.mean()) ** 2).sum()) for g in groups)
-        out[c] = max(np.sqrt(ss / dof), 1e-6)
+        ss = np.array([float(((g - g.mean()) ** 2).sum()) for _, g in groups])
+        heights = np.array([k for k, _ in groups])
+        a, b = _power_law_sd(heights, dof, ss)
+        out[c] = np.maximum(a * (keys / heights.mean()) ** b, 1e-6)
     return out
 
 
-def noise_correlation(table: pd.DataFrame, components, by: str = "release_height_mm"):
+def _power_law_sd(heights, dof, ss) -> tuple[float, float]:
+    """(a, b) of sd(H) = a (H / mean H)**b maximising the Gaussian likelihood of each
+    group's sum of squared deviations ``ss`` on ``dof`` degrees of freedom."""
+    pooled = float(np.sqrt(ss.sum() / dof.sum()))
+    if len(heights) < 2 or pooled <= 0:
+        return max(pooled, 1e-6), 0.0
+    x = np.log(heights / heights.mean())
+
+    def nll(b):
+        # sum of dof/2 log(sd^2) + ss / (2 sd^2), the scale a profiled out in closed form
+        a2 = float((ss * np.exp(-2.0 * b * x)).sum() / dof.sum())
+        return 0.5 * dof.sum() * np.log(a2) + float((dof * b * x).sum())
+
+    b = float(minimize_scalar(nll, bounds=(-3.0, 3.0), method="bounded").x)
+    a = float(np.sqrt((ss * np.exp(-2.0 * b * x)).sum() / dof.sum()))
+    return max(a, 1e-6), b
+
+
+def noise_profile(table: pd.DataFrame, sigma: dict, by: str = "release_height_mm") -> dict:
+    """The noise sd of each component at each release height (for the output)."""
+    keys = table[by].to_numpy(float)
+    out = {}
+    for c, s in sigma.items():
+        s = np.broadcast_to(np.asarray(s, float), keys.shape)
+        out[c] = {f"{k:g}": float(s[keys == k][0]) for k in sorted(set(keys))}
+    return out
+
+
+def noise_correlation(table: pd.DataFrame, components, sigma=None, by: str = "release_height_mm"):
     """Pooled within-height correlation matrix of the components (a specimen's own
-    restitution moves its speed ratio and rebound together), shrunk 10 % towards the
-    identity so that it stays well conditioned."""
-    centred = []
-    for _, g in table.groupby(by):
+    restitution moves its speed ratio and rebound together), of the deviations in units of
+    each trial's ``sigma`` when given, shrunk 10 % towards the identity so that it stays well
+    conditioned."""
+    x = table[list(components)].to_numpy(float)
+    if sigma is not None:
+        x = x / np.column_stack([np.broadcast_to(sigma[c], len(table)) for c in components])
+    keys = table[by].to_numpy()
+    centred, groups = [], 0
+    for k in pd.unique(keys):
+        g = x[keys == k]
         if len(g) > 1:
-            x = g[list(components)].to_numpy(float)
-            centred.append(x - x.mean(axis=0))
+            centred.append(g - g.mean(axis=0))
+            groups += 1
     x = np.vstack(centred)
-    cov = x.T @ x / max(1, len(x) - len(centred))
+    cov = x.T @ x / max(1, len(x) - groups)
     sd = np.sqrt(np.clip(np.diag(cov), 1e-24, None))
     corr = cov / np.outer(sd, sd)
     return 0.9 * corr + 0.1 * np.eye(len(components))

@@ -84,7 +84,29 @@ class InclineCase:
         return DropCase.expected_verdict.fget(self)
 
 
-CASES: dict[str, DropCase | InclineCase] = {
+@dataclass(frozen=True)
+class GuideCase:
+    """One synthetic pendulum campaign (the guide's two spheres stand in for the tubers)."""
+
+    id: str
+    effect: str | None
+    truth: dict = field(default_factory=dict)
+    heights_mm: tuple[float, ...] = (60.0, 80.0, 100.0)  # the study's release heights
+    trials_per_height: int = 10
+    spread: float = 0.015  # specimen-pair sd of the tuber-tuber restitution
+    mass_g: float = 45.0  # tuber mass, mean
+    mass_sd_g: float = 4.5  # and sd: each tuber of a pair weighed
+    reading_mm: float = 0.5  # sd of reading a rise off the scale behind the swing
+    minutes_per_trial: float = 3.0
+    note: str = ""
+    test = "guide"
+
+    @property
+    def expected_verdict(self) -> str:
+        return DropCase.expected_verdict.fget(self)
+
+
+CASES: dict[str, DropCase | InclineCase | GuideCase] = {
     c.id: c
     for c in (
         DropCase(
@@ -137,6 +159,20 @@ CASES: dict[str, DropCase | InclineCase] = {
             note="static friction rises by 0.05 per hour as the cut surfaces dry",
         ),
         InclineCase("incline-null", None, note="nothing hidden"),
+        GuideCase(
+            "guide-mass-ratio",
+            "specimen-mass-size",
+            {"mass_coupling": 1.0},
+            note="the two tubers of a pair differ in mass (weighed) and collide as such; the "
+            "model's spheres are equal",
+        ),
+        GuideCase(
+            "guide-session-drift",
+            "session-drift",
+            {"drift": -0.06},
+            note="tuber-tuber restitution falls by 0.06 per hour as the cut tubers wilt",
+        ),
+        GuideCase("guide-null", None, note="nothing hidden (weighed pairs)"),
         DropCase(
             "drop-null-coarse",
             None,
@@ -194,6 +230,8 @@ def generate(case, rig, out_dir: Path, seed: int = 0, report=lambda line: None):
     :class:`potatodem.diagnosis.incline_diag.InclineRigDiag` for an incline case."""
     if isinstance(case, InclineCase):
         return generate_incline(case, rig, out_dir, seed, report)
+    if isinstance(case, GuideCase):
+        return generate_guide(case, rig, out_dir, seed, report)
     rng = np.random.default_rng([seed, sum(map(ord, case.id))])
     plan = _trial_plan(case, rng)
     truth = dict(case.truth)
@@ -424,7 +462,141 @@ def generate_incline(case: InclineCase, rig, out_dir: Path, seed: int, report):
     return out, answer
 
 
+def generate_guide(case: GuideCase, rig, out_dir: Path, seed: int, report):
+    """Pendulum swings, each its own LIGGGHTS guide run at the pair's own restitution and
+    (under the mass effect) the target's weighed mass over the striker's; the rises read
+    off with the case's reading noise (never below zero)."""
+    rng = np.random.default_rng([seed, sum(map(ord, case.id))])
+    heights = np.repeat(np.asarray(case.heights_mm, float), case.trials_per_height)
+    n = len(heights)
+    order = rng.permutation(n)
+    plan = (
+        pd.DataFrame(
+            {
+                "trial_id": [f"P{i + 1:03d}" for i in range(n)],
+                "order": order + 1,
+                "elapsed_min": order * case.minutes_per_trial,
+                "release_height_mm": heights,
+                "striker_mass_g": np.round(rng.normal(case.mass_g, case.mass_sd_g, n), 1),
+                "target_mass_g": np.round(rng.normal(case.mass_g, case.mass_sd_g, n), 1),
+            }
+        )
+        .sort_values("order")
+        .reset_index(drop=True)
+    )
+    truth = dict(case.truth)
+    e_ref = float(rig.dataset.get("contact.potato_potato_restitution"))
+    hours = plan["elapsed_min"].to_numpy() / 60.0
+    e = e_ref + truth.get("drift", 0.0) * (hours - hours.mean()) + rng.normal(0, case.spread, n)
+    ratio = (plan["target_mass_g"] / plan["striker_mass_g"]).to_numpy()
+    mu = ratio ** truth.get("mass_coupling", 0.0)
+    specs = [
+        rig.spec(float(ei), h / 1000.0, round(float(m), 4), label=f"synth {case.id} {tid}")
+        for ei, h, m, tid in zip(e, plan["release_height_mm"], mu, plan["trial_id"], strict=True)
+    ]
+    report(f"synth {case.id}: {n} LIGGGHTS guide runs")
+    outcomes = rig.run(specs)
+    h1, h2 = [], []
+    for o in outcomes:
+        obs = o.result["observables"]
+        h1.append(max(0.0, obs["striker_rise_mm"] + rng.normal(0, case.reading_mm / 5)))
+        h2.append(max(0.0, obs["target_rise_mm"] + rng.normal(0, case.reading_mm)))
+    plan["h1_rise_mm"] = np.round(h1, 2)
+    plan["h2_rise_mm"] = np.round(h2, 2)
+    out = out_dir / "dataset"
+    if out.exists():
+        shutil.rmtree(out)
+    shutil.copytree(rig.dataset.root, out, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
+    header = (
+        f"# Synthetic pendulum swings '{case.id}' (potatodem synth): LIGGGHTS guide runs; "
+        "H1 read to a fifth of H2's reading noise\n"
+    )
+    rec = out / "recordings"
+    write_text_atomic(rec / "pendulum_trials.csv", header + plan.to_csv(index=False))
+    summary = plan.groupby("release_height_mm")[["h2_rise_mm", "h1_rise_mm"]].agg(
+        ["mean", "std", "count"]
+    )
+    lines = [
+        header.rstrip("\n"),
+        "release_height_mm,h2_rise_mm_mean,h2_rise_mm_sd,h1_rise_mm_mean,h1_rise_mm_sd,n",
+    ]
+    for h, r in summary.iterrows():
+        lines.append(
+            f"{h:g},{r[('h2_rise_mm', 'mean')]:.2f},{r[('h2_rise_mm', 'std')]:.2f},"
+            f"{r[('h1_rise_mm', 'mean')]:.3f},{r[('h1_rise_mm', 'std')]:.3f},"
+            f"{int(r[('h2_rise_mm', 'count')])}"
+        )
+    write_text_atomic(rec / "pendulum.csv", "\n".join(lines) + "\n")
+    toml = (out / "dataset.toml").read_text()
+    toml = re.sub(r'(?m)^name = "[^"]*"', f'name = "synth-{case.id}"', toml, count=1)
+    toml = toml.replace(
+        'recording = "recordings/pendulum.csv"\n',
+        'recording = "recordings/pendulum.csv"\ntrials = "recordings/pendulum_trials.csv"\n',
+        1,
+    )
+    write_text_atomic(out / "dataset.toml", toml)
+    # concealment: one restitution fitted to the mean target rise per height (the
+    # conventional inversion) must match every mean within the replicate sd
+    grid = rig.grid(plan["release_height_mm"].unique() / 1000.0)
+    hs = summary.index.to_numpy(float)
+    mean = summary[("h2_rise_mm", "mean")].to_numpy()
+    sd = summary[("h2_rise_mm", "std")].to_numpy()
+    cnt = summary[("h2_rise_mm", "count")].to_numpy(float)
+    thetas = np.linspace(*grid.bounds, 400)
+
+    def rises(th):
+        return grid.at("target", hs / 1000.0, th) ** 2 * hs
+
+    cost = [np.sum(((rises(th) - mean) / (sd / np.sqrt(cnt))) ** 2) for th in thetas]
+    best = float(thetas[int(np.argmin(cost))])
+    off_sd = np.abs(rises(best) - mean) / sd
+    concealment = {
+        "headline": "mean target rise H2 per release height",
+        "conventional_restitution": best,
+        "heights_mm": [float(h) for h in hs],
+        "mean_h2_mm": [float(v) for v in mean],
+        "sd_mm": [float(v) for v in sd],
+        "predicted_mm": [float(v) for v in rises(best)],
+        "worst_height_mm": float(hs[int(np.argmax(off_sd))]),
+        "worst_sd": float(off_sd.max()),
+        "concealed": bool(np.all(off_sd <= 1.0)),
+    }
+    answer = {
+        "case": case.id,
+        "test": "guide",
+        "effect": case.effect,
+        "expected_verdict": case.expected_verdict,
+        "truth": truth,
+        "seed": seed,
+        "protocol": {k: v for k, v in asdict(case).items() if k != "truth"},
+        "specimen_restitution": [float(v) for v in e],
+        "target_mass_ratio": [float(v) for v in mu],
+        "runs": [o.run_dir.name for o in outcomes],
+        "concealment": concealment,
+    }
+    if case.effect is not None and not concealment["concealed"]:
+        shutil.rmtree(out, ignore_errors=True)
+        raise PotatodemError(
+            f"synth {case.id}: not concealed — the conventional calibration misses the mean "
+            f"target rise at {concealment['worst_height_mm']:g} mm by "
+            f"{concealment['worst_sd']:.2f} sd (refused; choose a smaller effect)"
+        )
+    write_json_atomic(out_dir / "answer.json", answer)
+    return out, answer
+
+
 def describe(case) -> str:
+    if isinstance(case, GuideCase):
+        hidden = (
+            "nothing hidden"
+            if case.effect is None
+            else f"{case.effect} ({', '.join(f'{k}={v:g}' for k, v in case.truth.items())})"
+        )
+        n = len(case.heights_mm) * case.trials_per_height
+        return (
+            f"{case.id}: {hidden}; {n} swings from "
+            f"{', '.join(f'{h:g}' for h in case.heights_mm)} mm, pairs weighed; {case.note}"
+        )
     if isinstance(case, InclineCase):
         hidden = (
             "nothing hidden"

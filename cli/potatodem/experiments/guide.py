@@ -194,8 +194,12 @@ def guide_spec(
     release_height_m: float,
     preset: Preset,
     label: str,
+    target_mass_ratio: float = 1.0,
 ) -> RunSpec:
-    """The run that releases the striker ``release_height_m`` above its datum."""
+    """The run that releases the striker ``release_height_m`` above its datum.
+
+    ``target_mass_ratio``: the target's mass over the striker's (its density scaled, its
+    size kept); 1 in the study's model."""
     release_height_m = check_range(
         "release height (m)", release_height_m, 0.0, shape.centreline_radius_m, open_low=True
     )
@@ -233,6 +237,11 @@ def guide_spec(
         "print_every": print_every,
         "n_steps": n_steps,
     }
+    extra = {}
+    if target_mass_ratio != 1.0:
+        target_mass_ratio = check_range("target mass ratio", target_mass_ratio, 0.2, 5.0)
+        context["target_density_kg_m3"] = card.density_kg_m3 * float(target_mass_ratio)
+        extra["target_mass_ratio"] = float(target_mass_ratio)
     deck = engine.render("guide.in.j2", context)
     inputs = {
         GUIDE_MESH: guide_stl(
@@ -256,6 +265,7 @@ def guide_spec(
             "path_radius_m": shape.path_radius_m,
             "time_step_s": dt,
             "preset": preset.name,
+            **extra,
         },
     )
 
