@@ -92,7 +92,8 @@ calibrate-all: calibrate-restitution calibrate-guide calibrate-friction calibrat
 validate-hopper: setup
 	$(POTATODEM) validate hopper $(STAGE_OPTS) $(CAMPAIGN_OPTS)
 
-# Diagnosis of the drop recordings: $(RESULTS)/diagnose/diagnosis.json (about 30 s at quick).
+# Diagnosis of the drop and pendulum recordings: $(RESULTS)/diagnose/diagnosis.json (about 1 min
+# at quick).
 diagnose: setup
 	$(POTATODEM) diagnose $(DATASET) --preset $(PRESET) --out $(RESULTS) $(CAMPAIGN_OPTS)
 

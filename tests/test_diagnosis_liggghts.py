@@ -22,6 +22,13 @@ def rig(tmp_path_factory):
     return drop_model.DropRig(load_dataset("dutch15"), get_preset("smoke"), store, workers=2)
 
 
+@pytest.fixture(scope="module")
+def guide_rig(rig):
+    from potatodem.diagnosis import guide_diag
+
+    return guide_diag.GuideRigDiag(rig.dataset, rig.preset, rig.store, workers=2)
+
+
 def _blind(rig, case_id, seed, tmp_path):
     dataset_dir, answer = synth.generate(synth.get_case(case_id), rig, tmp_path / case_id, seed)
     assert (tmp_path / case_id / "answer.json").is_file()
@@ -34,10 +41,12 @@ def _blind(rig, case_id, seed, tmp_path):
         workers=2,
         bootstrap=199,  # Holm over the 5 views can still reach p < 0.05
         seed=seed,
+        tests=(answer["test"],),
     )
     on_disk = json.loads((tmp_path / "out" / "diagnosis.json").read_text())
     assert on_disk["verdict"] == result["verdict"]
-    assert (tmp_path / "out" / "residuals.png").stat().st_size > 10_000
+    plot = "residuals.png" if answer["test"] == "drop" else f"residuals-{answer['test']}.png"
+    assert (tmp_path / "out" / plot).stat().st_size > 10_000
     return answer, result
 
 
@@ -58,3 +67,16 @@ def test_null_case_accepts_nothing(rig, tmp_path):
     assert result["accepted"] == []
     assert result["verdict"] in ("no-evidence", "unexplained")
     assert all(not c["accepted"] for c in result["candidates"])
+
+
+def test_concealed_mass_ratio_on_the_guide_is_found_blind(guide_rig, tmp_path):
+    """Pairs of weighed tubers of unequal mass, collided as such in LIGGGHTS (the target's
+    density scaled); the model's spheres are equal."""
+    answer, result = _blind(guide_rig, "guide-mass-ratio", 0, tmp_path)
+    assert answer["concealment"]["concealed"]
+    assert result["accepted"][:1] == ["specimen-mass-size"], result["statement"]
+    top = result["candidates"][0]
+    lo, hi = top["parameters"]["mass_coupling"]["interval_95"]
+    assert lo <= 1.0 <= hi and lo > 0.0
+    confirmation = result["tests"]["guide"]["confirmation"]
+    assert confirmation["runs"] and confirmation["max_speed_difference"] < 0.02

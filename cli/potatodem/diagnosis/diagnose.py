@@ -82,6 +82,15 @@ def statement(selection: dict, problem: drop_diag.Problem) -> str:
             + f" (standardised residuals of what it changes: {c['heldout_improvement']:.0%} "
             "better)."
         )
+    if selection["accepted"]:
+        left = [v for v in selection["final_views"] if v.get("significant")]
+        if left:
+            lines.append(
+                "Still significant with it (below the gate's share of what triggered the "
+                "search): "
+                + "; ".join(f"{v['view']} (p = {v.get('p_holm', v['p']):.3g})" for v in left)
+                + "."
+            )
     for a, b in selection["ties"]:
         lines.append(
             f"{a} and {b} explain the data equally well (BIC within {drop_diag.TIE_BIC:g}): "

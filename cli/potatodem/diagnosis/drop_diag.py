@@ -39,6 +39,13 @@ TIE_BIC = 2.0
 # simulation's own precision, e.g. a 0.02 % drop-height bias from frame sampling, and is
 # still shown in the views after the fit)
 RESOLVED_FRACTION = 0.05
+# the held-out conditions, as the statement names them
+CONDITION_NAMES = {
+    "release_height_mm": "release height",
+    "session": "third of the session",
+    "face": "face",
+    "mass_ratio": "third of the mass ratios",
+}
 
 # candidate id -> (kind of change, what it changes)
 EXTRA = {
@@ -489,7 +496,7 @@ class Problem:
             "rms_bias_z": float(np.sqrt(np.mean(bias**2))),
             self.heldout_key: self.heldout_error(data, pred, test, groups),
             "components": used,
-            "conditions": by,
+            "conditions": CONDITION_NAMES.get(by, by),
         }
 
     def heldout_phrase(self, before: dict, after: dict) -> str:

@@ -114,7 +114,10 @@ CASES: dict[str, DropCase | InclineCase | GuideCase] = {
             "speed-dependent-restitution",
             {"theta": LOG_GAMMAN_REFERENCE},
             heights_mm=(150.0, 300.0, 450.0, 600.0, 750.0, 900.0),
-            trials_per_height=12,
+            # concealed within the replicate sd, the effect needs many drops: with 12 per
+            # height its BIC gain was 6-12 (at the gate's 10), with 20 about 1.7 x that
+            trials_per_height=20,
+            minutes_per_trial=1.5,
             spread=0.023,
             note="viscoelastic Hertz damping: restitution falls with impact speed",
         ),
