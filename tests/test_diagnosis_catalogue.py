@@ -121,3 +121,21 @@ def test_cli_diagnose_without_arguments_is_a_usage_error(cli):
     result = CliRunner().invoke(cli, ["diagnose"])
     assert result.exit_code == 2
     assert "--list-effects" in result.output
+
+
+def test_the_refitted_table_is_what_the_diagnosis_offers():
+    """--list-effects says where each effect is refitted: exactly the candidates of each
+    test's problem."""
+    from potatodem.diagnosis import drop_diag, guide_diag, incline_diag
+    from potatodem.diagnosis.catalogue import REFITTED
+
+    offered: dict[str, set] = {}
+    for test, problem in (
+        ("drop", drop_diag.Problem),
+        ("guide", guide_diag.GuideProblem),
+        ("incline", incline_diag.InclineProblem),
+    ):
+        for cand in problem.candidates:
+            offered.setdefault(cand, set()).add(test)
+            assert test in get_effect(cand).tests, (cand, test)
+    assert {k: set(v) for k, v in REFITTED.items()} == offered

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from potatodem.errors import PotatodemError
 
 KINDS = ("contact", "set-up", "measurement")
-TESTS = ("drop", "guide", "incline")
+TESTS = ("drop", "guide", "incline", "repose", "hopper")
 ID_PATTERN = re.compile(r"^[a-z][a-z0-9]*(-[a-z0-9]+)*$")
 
 
@@ -175,7 +175,7 @@ CATALOGUE: tuple[Effect, ...] = (
         id="cut-face-contact",
         name="Cut face and skin with different contact properties",
         kind="contact",
-        tests=frozenset({"drop", "guide", "incline"}),
+        tests=frozenset({"drop", "guide", "incline", "repose", "hopper"}),
         switch=(
             "The shape library marks cut-face spheres as atom type 3 (flesh) and skin spheres "
             "as type 1; the calibration gives both the same values. Let the type-3 rows "
@@ -230,7 +230,7 @@ CATALOGUE: tuple[Effect, ...] = (
         id="rolling-resistance-model",
         name="Rolling-resistance model (cdt vs epsd2)",
         kind="contact",
-        tests=frozenset({"incline", "guide", "drop"}),
+        tests=frozenset({"incline", "guide", "drop", "repose", "hopper"}),
         switch=(
             "The decks use the constant directional torque model `rolling_friction cdt`. "
             "Switch pair style and wall to the elastic-plastic spring-dashpot model: "
@@ -270,7 +270,7 @@ CATALOGUE: tuple[Effect, ...] = (
         id="clump-resolution",
         name="Clump resolution",
         kind="contact",
-        tests=frozenset({"drop", "guide", "incline"}),
+        tests=frozenset({"drop", "guide", "incline", "repose", "hopper"}),
         switch=(
             "More spheres per multisphere clump: `--preset paper` or a finer shape library "
             "(`potatodem shapes build`), i.e. a larger `nspheres` in `fix tuber all "
@@ -421,7 +421,7 @@ CATALOGUE: tuple[Effect, ...] = (
         id="specimen-mass-size",
         name="Specimen masses and sizes differing from the model's",
         kind="set-up",
-        tests=frozenset({"drop", "guide", "incline"}),
+        tests=frozenset({"drop", "guide", "incline", "repose", "hopper"}),
         switch=(
             "Deck change: the model uses one clump per class at the dataset's mean size. Build "
             "the tested specimen instead: `fix tuber all particletemplate/multisphere ... "
@@ -447,6 +447,15 @@ CATALOGUE: tuple[Effect, ...] = (
                 1.0,
                 "typical: specimen over class-mean mass",
                 deviation=True,
+            ),
+            Parameter(
+                "size_spread",
+                "-",
+                0.0,
+                0.3,
+                0.0,
+                "typical: relative sd of tuber size in a bulk sample beyond the shape "
+                "library's three size classes (bulk tests)",
             ),
             Parameter(
                 "target_mass_ratio",
@@ -522,7 +531,162 @@ CATALOGUE: tuple[Effect, ...] = (
             "whatever the order."
         ),
     ),
+    Effect(
+        id="cut-face-cohesion",
+        name="Cohesion between moist cut faces",
+        kind="contact",
+        tests=frozenset({"repose", "hopper"}),
+        switch=(
+            "Sap on a fresh cut makes flesh stick to flesh. Add the simplified JKR force "
+            "(F = k A, A the contact area) to the pair style, `pair_style gran model hertz "
+            "tangential history cohesion sjkr rolling_friction cdt`, with the cohesion "
+            "energy density only between flesh spheres (type 3): `fix coh all "
+            "property/global cohesionEnergyDensity peratomtypepair 3 0 0 0 0 0 0 0 0 K`. "
+            "The clumps must carry their flesh spheres' type (`spheres_different_types` "
+            "in `fix particletemplate/multisphere`). Reported also as a Bond number: the "
+            "cohesive force at a resting contact over a tuber's weight."
+        ),
+        parameters=(
+            Parameter(
+                "cohesion_energy_density",
+                "J/m3",
+                0.0,
+                1e5,
+                0.0,
+                "typical: Bond number up to about 0.6; about 3e4 J/m3 gives 0.2 for a 45 g "
+                "tuber resting its weight on one 10 mm-radius flesh sphere (E 3.6 MPa, "
+                "Hertz overlap 0.17 mm)",
+            ),
+        ),
+        signature=(
+            "A friction coefficient raised to match the angle of repose absorbs it, but the "
+            "pile's shape gives it away: a cohesive pile is steeper near its top and has a "
+            "rounder crest and a sharper toe than a frictional pile of the same mean angle, "
+            "its angle depends on the pile's size, and in the hopper flow stalls at low "
+            "voltage (clusters) while it matches at high voltage."
+        ),
+        signature_covariates=("pile_profile", "pile_size", "voltage", "cut_faces"),
+        separates_from=(
+            "Piles of two sizes and piles of whole (uncut) tubers: cohesion changes the "
+            "angle with pile size and vanishes without cut faces, a friction change does "
+            "neither."
+        ),
+    ),
+    Effect(
+        id="excitation-amplitude",
+        name="Vibration amplitude not proportional to voltage",
+        kind="set-up",
+        tests=frozenset({"hopper"}),
+        switch=(
+            "Deck change: the hopper's vertical amplitude z0 in `fix wig all move/mesh mesh "
+            "bowl wiggle amplitude 0 0 Z0 period P` is taken as proportional to the "
+            "voltage. Use the accelerometer's measured amplitude per voltage "
+            "(`recordings/hopper_amplitude.csv`), or z0 = z_ref (V / V_ref)^p."
+        ),
+        parameters=(
+            Parameter(
+                "amplitude_exponent",
+                "-",
+                0.5,
+                2.0,
+                1.0,
+                "typical: an electromagnetic drive saturates (p < 1) or starts late against "
+                "its springs (p > 1)",
+                deviation=True,
+            ),
+        ),
+        signature=(
+            "Discharge time and mass flow match at the voltage the amplitude was tuned at "
+            "and miss in opposite directions at the two ends of the voltage range: the "
+            "residuals trend with voltage, not with the load or the replicate."
+        ),
+        signature_covariates=("voltage",),
+        separates_from=(
+            "An accelerometer on the bowl at three voltages: it measures z0(V) directly."
+        ),
+    ),
+    Effect(
+        id="excitation-phase-lag",
+        name="Phase lag between vertical and torsional motion",
+        kind="set-up",
+        tests=frozenset({"hopper"}),
+        switch=(
+            "The decks move the bowl with `wiggle` (vertical) and `riggle` (about the axis) "
+            "in phase. A lag needs the vibration styles with a phase: `fix vz all "
+            "move/mesh mesh bowl viblin axis 0 0 1 order 1 amplitude Z0 phase 0 period P` "
+            "and `fix vr all move/mesh mesh bowl vibrot origin 0 0 0 axis 0 0 1 order 1 "
+            "amplitude PHI0 phase LAG period P` (LAG in rad)."
+        ),
+        parameters=(
+            Parameter(
+                "phase_lag_deg",
+                "deg",
+                -60.0,
+                60.0,
+                0.0,
+                "typical: the two spring sets of an electromagnetic feeder are tuned "
+                "together, a lag of tens of degrees when they are not",
+                deviation=True,
+            ),
+        ),
+        signature=(
+            "The conveying speed along the track depends on the timing of the lift and the "
+            "twist: a lag lowers the flow at every voltage by a similar factor, which an "
+            "amplitude gain hides at one voltage but not across the range or in the "
+            "cumulative-count curve's start-up."
+        ),
+        signature_covariates=("voltage", "cumulative_count"),
+        separates_from=(
+            "Two accelerometers (vertical and tangential) on the rim: their phase "
+            "difference is the lag; an amplitude error changes their ratio instead."
+        ),
+    ),
+    Effect(
+        id="excitation-frequency",
+        name="Vibration frequency other than assumed",
+        kind="set-up",
+        tests=frozenset({"hopper"}),
+        switch=(
+            "Deck change: the period P of the `wiggle` and `riggle` fixes. A feeder on "
+            "50 Hz mains vibrates at 50 Hz with a half-wave rectified drive and at 100 Hz "
+            "with a full-wave one."
+        ),
+        parameters=(
+            Parameter(
+                "frequency_ratio",
+                "-",
+                0.5,
+                2.0,
+                1.0,
+                "physical bound: the two drive types of a mains feeder (50 or 100 Hz)",
+                deviation=True,
+            ),
+        ),
+        signature=(
+            "At the same amplitude the bowl's acceleration scales with the square of the "
+            "frequency: the voltage at which tubers start to move and the flow's rise with "
+            "voltage both shift; the residuals follow the dimensionless acceleration "
+            "(z0 (2 pi f)^2 / g), not the amplitude."
+        ),
+        signature_covariates=("voltage", "throw_number"),
+        separates_from=(
+            "The accelerometer's spectrum, or a stroboscope: either gives the frequency."
+        ),
+    ),
 )
+
+
+# where ``potatodem diagnose`` refits each effect today (the others are catalogued: their
+# switch, ranges and signature are known, the refit is not built)
+REFITTED: dict[str, tuple[str, ...]] = {
+    "speed-dependent-restitution": ("drop",),
+    "cut-face-contact": ("incline",),
+    "camera-scale": ("drop",),
+    "frame-rate": ("drop",),
+    "height-datum": ("drop", "guide"),
+    "specimen-mass-size": ("guide",),
+    "session-drift": ("drop", "guide", "incline"),
+}
 
 
 def effect_ids() -> tuple[str, ...]:
@@ -561,6 +725,11 @@ def catalogue_text(width: int = 96) -> str:
         tests = ", ".join(t for t in TESTS if t in effect.tests)
         lines.append(f"{effect.id}  [{effect.kind}; {tests}]")
         lines.append(f"    {effect.name}")
+        refit = REFITTED.get(effect.id)
+        lines.append(
+            f"    {'refitted:':<11}"
+            + (f"by diagnose on {', '.join(refit)}" if refit else "not yet (catalogued only)")
+        )
         lines += _wrapped("switch:", effect.switch, width)
         if effect.parameters:
             lines.append("    parameters:")
