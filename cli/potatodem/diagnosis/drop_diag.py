@@ -478,10 +478,14 @@ class Problem:
         the RMS over held-out conditions and ``components`` (default: all) of the mean
         standardised residual (the prediction's bias; the noise averages out), and the
         same in the user's unit (:meth:`heldout_error`)."""
-        train, test, _ = self.split()
         data = self._data()
-        f = self.fit(effects, rows=train)
-        _, pred = self._residuals(effects, f.x, data, test)
+        tests, preds = [], []
+        for train, test in self.folds():
+            f = self.fit(effects, rows=train)
+            tests.append(test)
+            preds.append(self._residuals(effects, f.x, data, test)[1])
+        test = np.concatenate(tests)
+        pred = {c: np.concatenate([p[c] for p in preds]) for c in preds[0]}
         used = [c for c in (components or self.obs.components) if c in self.obs.components]
         by = self.heldout_groups.get(candidate, self.default_group)
         groups = self._groups(test, by)
@@ -498,6 +502,18 @@ class Problem:
             "components": used,
             "conditions": CONDITION_NAMES.get(by, by),
         }
+
+    def folds(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(train, test) pairs the held-out score pools: the one :meth:`split` here (the
+        highest heights are predicted from the others)."""
+        train, test, _ = self.split()
+        return [(train, test)]
+
+    def interleaved_folds(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Three folds by acquisition order (every third trial held out in turn), so that
+        every trial is predicted once from the other two thirds."""
+        order = self.obs.table["order"].to_numpy()
+        return [(np.flatnonzero(order % 3 != k), np.flatnonzero(order % 3 == k)) for k in range(3)]
 
     def heldout_phrase(self, before: dict, after: dict) -> str:
         _, _, held = self.split()

@@ -319,7 +319,12 @@ class GuideProblem(drop_diag.Problem):
             return super().split()
         order = self.obs.table["order"].to_numpy()
         held = (order % 3) == 0
-        return np.flatnonzero(~held), np.flatnonzero(held), ["every third swing"]
+        return np.flatnonzero(~held), np.flatnonzero(held), ["every third swing, in turn"]
+
+    def folds(self):
+        if self.obs.level == "summary":
+            return super().folds()
+        return self.interleaved_folds()
 
     def _groups(self, rows: np.ndarray, by: str) -> list[np.ndarray]:
         if by == "mass_ratio" and "mass_ratio" in self.obs.table.columns:

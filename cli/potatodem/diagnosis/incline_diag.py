@@ -12,7 +12,8 @@ spheres touching the plate is reached, so a cut face's own friction is run on th
 
 Candidates: ``session-drift`` (friction changing linearly with the trial's time in the
 session) and ``cut-face-contact`` (cut faces with their own friction, a ratio to the skin's).
-The held-out trials are every third one in acquisition order.
+The held-out score pools three folds: every third trial in acquisition order, in turn,
+predicted from the other two thirds.
 """
 
 from __future__ import annotations
@@ -205,7 +206,10 @@ class InclineProblem(drop_diag.Problem):
     def split(self):
         order = self.obs.table["order"].to_numpy()
         held = (order % 3) == 0
-        return np.flatnonzero(~held), np.flatnonzero(held), ["every third trial"]
+        return np.flatnonzero(~held), np.flatnonzero(held), ["every third trial, in turn"]
+
+    def folds(self):
+        return self.interleaved_folds()
 
     default_group = "face"
 

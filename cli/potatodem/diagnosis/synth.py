@@ -113,10 +113,11 @@ CASES: dict[str, DropCase | InclineCase | GuideCase] = {
             "drop-speed-restitution",
             "speed-dependent-restitution",
             {"theta": LOG_GAMMAN_REFERENCE},
-            heights_mm=(150.0, 300.0, 450.0, 600.0, 750.0, 900.0),
-            # concealed within the replicate sd, the effect needs many drops: with 12 per
-            # height its BIC gain was 6-12 (at the gate's 10), with 20 about 1.7 x that
-            trials_per_height=20,
+            # concealed within the replicate sd, the effect needs a wide speed range and
+            # many drops: the expected BIC gain (noise free) is about 12 for 72 drops over
+            # 150-900 mm, 20 for 120, 28 for 112 over 100-1500 mm and 39 for these 154
+            heights_mm=(100.0, 300.0, 500.0, 700.0, 900.0, 1200.0, 1500.0),
+            trials_per_height=22,
             minutes_per_trial=1.5,
             spread=0.023,
             note="viscoelastic Hertz damping: restitution falls with impact speed",
