@@ -1546,6 +1546,11 @@ def diagnosis_section(ctx: Context, sec: Section, loaded: Loaded) -> None:
         rows = [
             [_text(m.get("view")) or "", num(m.get("statistic")), num(m.get("p_holm", m.get("p")))]
             for m in _list(t.get("views"))
+            + [
+                m
+                for m in _list(t.get("mismatches"))
+                if str(_dict(m).get("view", "")).startswith("conservation")
+            ]
         ]
         sec.table(
             ["residual view", "statistic", "p (Holm)"], rows, f"{name}: where the model misses"

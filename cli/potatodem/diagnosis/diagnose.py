@@ -86,10 +86,10 @@ def statement(selection: dict, problem: drop_diag.Problem) -> str:
         left = [v for v in selection["final_views"] if v.get("significant")]
         if left:
             lines.append(
-                "Still significant with it (below the gate's share of what triggered the "
-                "search): "
+                "Still significant after it: "
                 + "; ".join(f"{v['view']} (p = {v.get('p_holm', v['p']):.3g})" for v in left)
-                + "."
+                + f" (the gate counts a view as resolved once it is down to "
+                f"{drop_diag.RESOLVED_FRACTION:.0%} of its statistic)."
             )
     for a, b in selection["ties"]:
         lines.append(
