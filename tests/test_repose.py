@@ -74,6 +74,23 @@ def test_a_quarter_rig_has_mirror_planes_a_quarter_tube_and_a_quarter_plate(smal
     assert "a quarter of it between two frictionless mirror planes" in spec.parameters["scaled"]
 
 
+def test_flesh_cohesion_is_switched_on_only_when_asked(small_mix):
+    """cut-face-cohesion: simplified JKR between flesh spheres (type 3) only; without it the
+    deck is the calibration's, unchanged (so cached runs stay valid)."""
+    g = repose.ReposeGeometry.from_preset(SMOKE)
+    plain = repose.repose_spec(study_card(), small_mix, g, SMOKE, "plain").deck
+    assert "cohesion" not in plain
+    assert "pair_style      gran model hertz tangential history rolling_friction cdt" in plain
+    spec = repose.repose_spec(study_card(), small_mix, g, SMOKE, "sticky", cohesion_flesh_j_m3=3e4)
+    deck = spec.deck
+    assert "gran model hertz tangential history cohesion sjkr rolling_friction cdt" in deck
+    assert "property/global cohesionEnergyDensity peratomtypepair 3 0 0 0 0 0 0 0 0 30000.0" in deck
+    assert spec.parameters["cohesion_flesh_j_m3"] == 30000.0
+    assert deck.index("cohesionEnergyDensity") < deck.index("run ")
+    with pytest.raises(PotatodemError):
+        repose.repose_spec(study_card(), small_mix, g, SMOKE, "bad", cohesion_flesh_j_m3=-1.0)
+
+
 def test_the_deck_fills_settles_lifts_and_settles_again(small_mix):
     g = repose.ReposeGeometry.from_preset(SMOKE)
     spec = repose.repose_spec(study_card(), small_mix, g, SMOKE, "deck")

@@ -152,9 +152,11 @@ def repose_spec(
     seed: int = 0,
     settle_speed_m_s: float = SETTLE_SPEED_M_S,
     settle_max_s: float = SETTLE_MAX_S,
+    cohesion_flesh_j_m3: float = 0.0,
 ) -> RunSpec:
     """The repose run for ``mix`` in the rig ``geometry``; ``seed`` picks other LIGGGHTS
-    seeds (replicates)."""
+    seeds (replicates). ``cohesion_flesh_j_m3`` > 0 adds simplified JKR cohesion (``cohesion
+    sjkr``) between cut-face spheres only (the diagnosis catalogue's cut-face-cohesion)."""
     g = geometry
     if g.n_clumps < 1:
         raise PotatodemError("a repose test needs at least one clump")
@@ -239,6 +241,11 @@ def repose_spec(
         "lift_max_rounds": lift_rounds,
     }
     context["box"].append(max(g.height_m + max_lift, fill_zhi) + 0.02)
+    extra = {}
+    if cohesion_flesh_j_m3:
+        k = check_range("flesh cohesion energy density (J/m3)", cohesion_flesh_j_m3, 0.0, 1e7)
+        context["cohesion_flesh_j_m3"] = k
+        extra["cohesion_flesh_j_m3"] = k
     deck = engine.render("repose.in.j2", context)
     ratio = g.size_ratio(mix)
     manifest = {
@@ -280,6 +287,7 @@ def repose_spec(
             "settle_max_s": settle_max_s,
             "seed": seed,
             "preset": preset.name,
+            **extra,
         },
     )
 
