@@ -19,11 +19,11 @@ Candidates:
 - ``specimen-mass-size``: the two tubers' masses differ. The guide's spheres are equal; a
   target of mass ratio mu = m2/m1 changes the speeds after the collision by the rigid-body
   result, striker (1 - e mu)/(1 + mu) and target (1 + e)/(1 + mu) instead of (1 -/+ e)/2.
-  That difference is added to the equal-sphere runs (a surrogate: the guide's own small
-  losses are kept from the runs); an accepted fit is confirmed by direct LIGGGHTS runs with
-  the target's density scaled by mu. With weighed masses each swing's ratio r is known and
-  the fitted parameter is the coupling k in mu = r**k (1: the masses act as weighed, 0: off);
-  without, one ratio mu for all swings.
+  That difference, as a change of each rise, is added to the equal-sphere runs (a
+  surrogate: the guide's own small losses are kept from the runs); an accepted fit is
+  confirmed by direct LIGGGHTS runs with the target's density scaled by mu. With weighed
+  masses each swing's ratio r is known and the fitted parameter is the coupling k in
+  mu = r**k (1: the masses act as weighed, 0: off); without, one ratio mu for all swings.
 - ``session-drift``: restitution changing linearly with the swing's time in the session.
 - ``height-datum``: the release heights offset by a constant.
 """
@@ -62,6 +62,7 @@ LABELS = {
     "striker": "striker speed after / impact speed, sqrt(H1/H0)",
     "target": "target speed after / impact speed, sqrt(H2/H0)",
 }
+NOISE_COVARIATES = ("hours", "mass_ratio")
 RESTITUTION_GRID = tuple(np.round(np.linspace(0.62, 0.94, 6), 4))
 # release heights run beyond the recorded ones so that a height datum can be fitted
 HEIGHT_MARGIN_MM = 15.0
@@ -184,7 +185,10 @@ def load_pendulum(dataset) -> DropObservations:
         and table[list(MASS_COLUMNS)].notna().all().all()
     ):
         table["mass_ratio"] = table["target_mass_g"] / table["striker_mass_g"]
-    sigma = noise_sd(table, COMPONENTS)
+    # the noise is what no recorded covariate explains: a mass ratio or a session time
+    # that differs from swing to swing would otherwise count as scatter
+    covariates = NOISE_COVARIATES
+    sigma = noise_sd(table, COMPONENTS, covariates=covariates)
     return DropObservations(
         "trials",
         table,
@@ -192,7 +196,7 @@ def load_pendulum(dataset) -> DropObservations:
         COMPONENTS,
         f"{len(table)} pendulum swings ({path.name})",
         None,
-        noise_correlation(table, COMPONENTS, sigma),
+        noise_correlation(table, COMPONENTS, sigma, covariates=covariates),
     )
 
 
@@ -290,13 +294,8 @@ class GuideProblem(drop_diag.Problem):
         h_true = np.clip(h_nom + float(p.get("datum_offset", 0.0)), *grid.heights_m[[0, -1]])
         hours = table["hours"].to_numpy(float) - float(self.obs.table["hours"].mean())
         theta = np.clip(p["theta"] + float(p.get("drift", 0.0)) * hours, *grid.bounds)
-        grow = np.sqrt(h_true / h_nom)
-        s1 = grid.at("striker", h_true, theta) * grow
-        s2 = grid.at("target", h_true, theta) * grow
         mu = self.mass_ratios(p, table)
-        r1, r2 = rigid_speeds(theta, mu)
-        e1, e2 = rigid_speeds(theta, 1.0)
-        return {"striker": s1 + (r1 - e1) * grow, "target": s2 + (r2 - e2) * grow}
+        return mass_corrected(grid, h_true, h_nom, theta, mu)
 
     def applicable(self) -> dict[str, str | None]:
         t = self.obs.table
@@ -428,15 +427,26 @@ def confirm(problem: GuideProblem, rig: GuideRigDiag, selection, report) -> dict
 
 def _predict_one(problem: GuideProblem, params: dict, h: float, mu: float) -> dict:
     grid = problem.grids[GUIDE_HERTZ.id]
-    theta = float(params["theta"])
-    h_true = h + float(params.get("datum_offset", 0.0))
-    grow = math.sqrt(h_true / h)
-    r1, r2 = rigid_speeds(theta, mu)
-    e1, e2 = rigid_speeds(theta, 1.0)
-    return {
-        "striker": float(grid.at("striker", h_true, theta)[0] * grow + (r1 - e1) * grow),
-        "target": float(grid.at("target", h_true, theta)[0] * grow + (r2 - e2) * grow),
-    }
+    h_true = np.array([h + float(params.get("datum_offset", 0.0))])
+    out = mass_corrected(grid, h_true, np.array([h]), np.array([params["theta"]]), mu)
+    return {c: float(v[0]) for c, v in out.items()}
+
+
+def mass_corrected(grid, h_true, h_nom, theta, mu) -> dict[str, np.ndarray]:
+    """Both speed fractions of the equal-sphere runs at the true release heights, with the
+    rigid-body change for the target/striker mass ratio ``mu`` added to each rise (as a
+    fraction of H0: the guide's own loss, about 0.1 mm off the striker's rise whatever the
+    masses, stays an addition to the rise, not to the speed; measured against direct runs
+    with the target's density scaled, this keeps the striker within 0.005 at mu = 1.2)."""
+    out = {}
+    grow = h_true / h_nom
+    r = rigid_speeds(theta, mu)
+    e = rigid_speeds(theta, 1.0)
+    for c, rc, ec in zip(COMPONENTS, r, e, strict=True):
+        s = grid.at(c, h_true, theta)
+        rise = np.sign(s) * s**2 + np.sign(rc) * rc**2 - np.sign(ec) * ec**2
+        out[c] = signed_sqrt(rise * grow)
+    return out
 
 
 def guide_problem(dataset, preset, store, workers, rng, bootstrap, report):

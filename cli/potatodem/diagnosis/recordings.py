@@ -145,7 +145,7 @@ def load_drop(dataset) -> DropObservations:
 
 
 def noise_sd(
-    table: pd.DataFrame, components, by: str = "release_height_mm"
+    table: pd.DataFrame, components, by: str = "release_height_mm", covariates=()
 ) -> dict[str, np.ndarray]:
     """Each trial's noise sd of each component (replicate scatter: tracking noise and
     specimen-to-specimen spread), the noise the residual statistics are calibrated on.
@@ -154,22 +154,53 @@ def noise_sd(
     frames, so a 100 mm drop's fitted impact speed scatters ten times more (relative to
     sqrt(2gH)) than a 1 m drop's. Within-height variances are pooled through a power law
     in the height, sd = a * H**b, fitted by maximum likelihood to the groups' squared
-    deviations (:func:`_power_law_sd`); with replicates at one height only, sd is constant."""
+    deviations (:func:`_power_law_sd`); with replicates at one height only, sd is constant.
+
+    ``covariates``: recorded columns whose linear effect is taken out of the within-height
+    deviations first (:func:`within_deviations`), so that scatter they explain (a mass
+    ratio that differs from swing to swing) is not counted as noise."""
     keys = table[by].to_numpy(float)
+    dev, dof = within_deviations(table, components, by, covariates)
+    heights = np.array(sorted(dof))
+    dofs = np.array([dof[h] for h in heights])
+    if dofs.sum() < 2:
+        raise PotatodemError(
+            "the trials need at least two at some release height to estimate the recording noise"
+        )
     out = {}
     for c in components:
-        groups = [(float(k), g[c].to_numpy(float)) for k, g in table.groupby(by) if len(g) > 1]
-        dof = np.array([len(g) - 1 for _, g in groups], float)
-        if dof.sum() < 2:
-            raise PotatodemError(
-                "the drop trials need at least two drops at some release height to "
-                "estimate the recording noise"
-            )
-        ss = np.array([float(((g - g.mean()) ** 2).sum()) for _, g in groups])
-        heights = np.array([k for k, _ in groups])
-        a, b = _power_law_sd(heights, dof, ss)
+        ss = np.array([float((dev[c][keys == h] ** 2).sum()) for h in heights])
+        a, b = _power_law_sd(heights, dofs, ss)
         out[c] = np.maximum(a * (keys / heights.mean()) ** b, 1e-6)
     return out
+
+
+def within_deviations(table: pd.DataFrame, components, by: str, covariates=()):
+    """Deviations of each component from its group mean (groups: ``by``), with the pooled
+    within-group linear effect of ``covariates`` removed; and each group's degrees of
+    freedom (n - 1, less its share of the covariates' slopes). Groups of one trial are left
+    out (zero deviation, no degrees of freedom)."""
+    keys = table[by].to_numpy(float)
+    used = [c for c in covariates if c in table.columns and table[c].nunique() > 2]
+    n_by = {float(k): int((keys == k).sum()) for k in np.unique(keys)}
+    multi = np.array([n_by[float(k)] > 1 for k in keys])
+
+    def centred(values):
+        out = np.zeros(len(values))
+        for k in n_by:
+            m = keys == k
+            out[m] = values[m] - values[m].mean()
+        return np.where(multi, out, 0.0)
+
+    dev = {c: centred(table[c].to_numpy(float)) for c in components}
+    if used:
+        x = np.column_stack([centred(table[c].to_numpy(float)) for c in used])
+        for c in components:
+            beta, *_ = np.linalg.lstsq(x, dev[c], rcond=None)
+            dev[c] = dev[c] - x @ beta
+    n_multi = sum(n for n in n_by.values() if n > 1)
+    dof = {k: (n - 1) - len(used) * n / max(n_multi, 1) for k, n in n_by.items() if n > 1}
+    return dev, dof
 
 
 def _power_law_sd(heights, dof, ss) -> tuple[float, float]:
@@ -200,23 +231,19 @@ def noise_profile(table: pd.DataFrame, sigma: dict, by: str = "release_height_mm
     return out
 
 
-def noise_correlation(table: pd.DataFrame, components, sigma=None, by: str = "release_height_mm"):
+def noise_correlation(
+    table: pd.DataFrame, components, sigma=None, by: str = "release_height_mm", covariates=()
+):
     """Pooled within-height correlation matrix of the components (a specimen's own
-    restitution moves its speed ratio and rebound together), of the deviations in units of
-    each trial's ``sigma`` when given, shrunk 10 % towards the identity so that it stays well
+    restitution moves its speed ratio and rebound together), of the deviations
+    (:func:`within_deviations`, the ``covariates`` taken out) in units of each trial's
+    ``sigma`` when given, shrunk 10 % towards the identity so that it stays well
     conditioned."""
-    x = table[list(components)].to_numpy(float)
+    dev, dof = within_deviations(table, components, by, covariates)
+    x = np.column_stack([dev[c] for c in components])
     if sigma is not None:
         x = x / np.column_stack([np.broadcast_to(sigma[c], len(table)) for c in components])
-    keys = table[by].to_numpy()
-    centred, groups = [], 0
-    for k in pd.unique(keys):
-        g = x[keys == k]
-        if len(g) > 1:
-            centred.append(g - g.mean(axis=0))
-            groups += 1
-    x = np.vstack(centred)
-    cov = x.T @ x / max(1, len(x) - groups)
+    cov = x.T @ x / max(1.0, sum(dof.values()))
     sd = np.sqrt(np.clip(np.diag(cov), 1e-24, None))
     corr = cov / np.outer(sd, sd)
     return 0.9 * corr + 0.1 * np.eye(len(components))
