@@ -97,7 +97,7 @@ validate-hopper: setup
 diagnose: setup
 	$(POTATODEM) diagnose $(DATASET) --preset $(PRESET) --out $(RESULTS) $(CAMPAIGN_OPTS)
 
-# Blind scoring of diagnose on the synthetic concealed-effect cases (about 25 min at quick).
+# Blind scoring of diagnose on the synthetic concealed-effect cases (about 60 min at quick, 2 cores).
 SEEDS ?= 0 1 2
 benchmark-concealed: setup
 	$(BIN)/python benchmarks/concealed/run.py --preset $(PRESET) --seeds $(SEEDS) \

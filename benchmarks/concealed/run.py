@@ -1,7 +1,7 @@
-"""Blind scoring of ``potatodem diagnose`` on synthetic drop and tilting-plane campaigns
-with a concealed effect (and null cases with nothing hidden).
+"""Blind scoring of ``potatodem diagnose`` on synthetic drop, pendulum and tilting-plane
+campaigns with a concealed effect (and null cases with nothing hidden).
 
-For every case and seed: ``potatodem synth`` writes the dataset from LIGGGHTS drops (its
+For every case and seed: ``potatodem synth`` writes the dataset from LIGGGHTS runs (its
 answer key beside it), ``potatodem diagnose`` runs on the dataset alone, and the score
 compares the two: the right effect ranked first, accepted, its parameter recovered within
 the reported 95 % interval, the held-out heights predicted better; on a null case, any
