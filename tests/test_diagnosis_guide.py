@@ -145,3 +145,21 @@ def test_a_striker_rising_above_its_release_is_refused_with_line_and_column(tmp_
         guide_diag.load_pendulum(dataset)
     text = str(err.value)
     assert "pendulum_trials.csv" in text and "h1_rise_mm" in text and "line 5" in text
+
+
+def test_a_case_that_is_not_concealed_is_refused_and_its_dataset_removed(tmp_path):
+    from potatodem.diagnosis import synth
+    from potatodem.errors import PotatodemError
+
+    case = synth.get_case("guide-mass-ratio")
+    dataset = tmp_path / "dataset"
+    dataset.mkdir()
+    shown = {"concealed": False, "worst_height_mm": 100.0, "worst_sd": 1.4}
+    with pytest.raises(PotatodemError) as err:
+        synth._finish(case, {"concealment": shown}, dataset, tmp_path, "target rise")
+    assert "not concealed" in str(err.value) and "100 mm by 1.40 sd" in str(err.value)
+    assert not dataset.exists() and not (tmp_path / "answer.json").exists()
+    dataset.mkdir()
+    shown["concealed"] = True
+    out, _ = synth._finish(case, {"concealment": shown}, dataset, tmp_path, "target rise")
+    assert out == dataset and (tmp_path / "answer.json").is_file()

@@ -288,15 +288,7 @@ def generate(case, rig, out_dir: Path, seed: int = 0, report=lambda line: None):
         "runs": [o.run_dir.name for o in outcomes],
         "concealment": concealment,
     }
-    if case.effect is not None and not concealment["concealed"]:
-        shutil.rmtree(dataset_dir, ignore_errors=True)
-        raise PotatodemError(
-            f"synth {case.id}: not concealed — the conventional calibration misses the mean "
-            f"rebound at {concealment['worst_height_mm']:g} mm by "
-            f"{concealment['worst_sd']:.2f} sd (refused; choose a smaller effect)"
-        )
-    write_json_atomic(out_dir / "answer.json", answer)
-    return dataset_dir, answer
+    return _finish(case, answer, dataset_dir, out_dir, "rebound")
 
 
 def check_concealed(rig, observed) -> dict:
@@ -578,41 +570,40 @@ def generate_guide(case: GuideCase, rig, out_dir: Path, seed: int, report):
         "runs": [o.run_dir.name for o in outcomes],
         "concealment": concealment,
     }
+    return _finish(case, answer, out, out_dir, "target rise")
+
+
+def _finish(case, answer: dict, dataset_dir: Path, out_dir: Path, headline: str):
+    """Refuse a case whose effect is not concealed (its dataset removed), else write the
+    answer key beside the dataset."""
+    concealment = answer["concealment"]
     if case.effect is not None and not concealment["concealed"]:
-        shutil.rmtree(out, ignore_errors=True)
+        shutil.rmtree(dataset_dir, ignore_errors=True)
         raise PotatodemError(
             f"synth {case.id}: not concealed — the conventional calibration misses the mean "
-            f"target rise at {concealment['worst_height_mm']:g} mm by "
+            f"{headline} at {concealment['worst_height_mm']:g} mm by "
             f"{concealment['worst_sd']:.2f} sd (refused; choose a smaller effect)"
         )
     write_json_atomic(out_dir / "answer.json", answer)
-    return out, answer
+    return dataset_dir, answer
+
+
+def _hidden(case) -> str:
+    if case.effect is None:
+        return "nothing hidden"
+    return f"{case.effect} ({', '.join(f'{k}={v:g}' for k, v in case.truth.items())})"
 
 
 def describe(case) -> str:
+    hidden = _hidden(case)
     if isinstance(case, GuideCase):
-        hidden = (
-            "nothing hidden"
-            if case.effect is None
-            else f"{case.effect} ({', '.join(f'{k}={v:g}' for k, v in case.truth.items())})"
-        )
         n = len(case.heights_mm) * case.trials_per_height
         return (
             f"{case.id}: {hidden}; {n} swings from "
             f"{', '.join(f'{h:g}' for h in case.heights_mm)} mm, pairs weighed; {case.note}"
         )
     if isinstance(case, InclineCase):
-        hidden = (
-            "nothing hidden"
-            if case.effect is None
-            else f"{case.effect} ({', '.join(f'{k}={v:g}' for k, v in case.truth.items())})"
-        )
         return f"{case.id}: {hidden}; {case.trials} sliding trials; {case.note}"
-    hidden = (
-        "nothing hidden"
-        if case.effect is None
-        else f"{case.effect} ({', '.join(f'{k}={v:g}' for k, v in case.truth.items())})"
-    )
     n = len(case.heights_mm) * case.trials_per_height
     return (
         f"{case.id}: {hidden}; {n} drops from "
