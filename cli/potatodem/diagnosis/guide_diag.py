@@ -300,7 +300,8 @@ class GuideProblem(drop_diag.Problem):
     def applicable(self) -> dict[str, str | None]:
         t = self.obs.table
         trials = self.obs.level == "trials"
-        out: dict[str, str | None] = {
+        return {
+            # without weighed pairs: one unknown mass ratio for all swings
             "specimen-mass-size": None,
             "session-drift": None
             if trials and t["hours"].nunique() >= 3
@@ -309,9 +310,6 @@ class GuideProblem(drop_diag.Problem):
             if t["height_m"].nunique() >= 2
             else "needs at least two release heights",
         }
-        if trials and "mass_ratio" not in t.columns:
-            out["specimen-mass-size"] = None  # one unknown ratio for all swings
-        return out
 
     def split(self):
         if self.obs.level == "summary":

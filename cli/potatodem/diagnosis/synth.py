@@ -326,9 +326,7 @@ def check_concealed(rig, observed) -> dict:
 
 def write_dataset(case: DropCase, source, plan: pd.DataFrame, tracks, out: Path) -> Path:
     """The source dataset with the drop test's recording replaced by the case's."""
-    if out.exists():
-        shutil.rmtree(out)
-    shutil.copytree(source.root, out, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
+    _copy_dataset(source, out)
     rec = out / "recordings"
     header = (
         f"# Synthetic drop campaign '{case.id}' (potatodem synth): LIGGGHTS drops filmed at "
@@ -362,20 +360,17 @@ def write_dataset(case: DropCase, source, plan: pd.DataFrame, tracks, out: Path)
         ),
     ]
     write_text_atomic(rec / "drop.csv", "\n".join(lines) + "\n")
-    toml = (out / "dataset.toml").read_text()
     mid = float(np.median(case.heights_mm))
-    toml = re.sub(r'(?m)^name = "[^"]*"', f'name = "synth-{case.id}"', toml, count=1)
+    toml = _linked_toml(
+        out,
+        case.id,
+        "drop",
+        {"trials": "recordings/drop_trials.csv", "tracks": "recordings/drop_tracks.csv"},
+    )
     toml = re.sub(
         r"(?m)^calibration_height_mm = 350\b.*$", f"calibration_height_mm = {mid:g}", toml, count=1
     )
     toml = re.sub(r"(?m)^camera_fps = .*$", f"camera_fps = {case.fps:g}", toml, count=1)
-    toml = toml.replace(
-        'recording = "recordings/drop.csv"\n',
-        'recording = "recordings/drop.csv"\n'
-        'trials = "recordings/drop_trials.csv"\n'
-        'tracks = "recordings/drop_tracks.csv"\n',
-        1,
-    )
     write_text_atomic(out / "dataset.toml", toml)
     return out
 
@@ -418,18 +413,10 @@ def generate_incline(case: InclineCase, rig, out_dir: Path, seed: int, report):
         onset.append(round(obs["onset_angle_deg"] / case.resolution_deg) * case.resolution_deg)
     plan["onset_deg"] = np.round(onset, 3)
     out = out_dir / "dataset"
-    if out.exists():
-        shutil.rmtree(out)
-    shutil.copytree(rig.dataset.root, out, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
+    _copy_dataset(rig.dataset, out)
     header = f"# Synthetic sliding trials '{case.id}' (potatodem synth): LIGGGHTS runs\n"
     write_text_atomic(out / "recordings" / "incline_trials.csv", header + plan.to_csv(index=False))
-    toml = (out / "dataset.toml").read_text()
-    toml = re.sub(r'(?m)^name = "[^"]*"', f'name = "synth-{case.id}"', toml, count=1)
-    toml = toml.replace(
-        'recording = "recordings/incline.csv"\n',
-        'recording = "recordings/incline.csv"\ntrials = "recordings/incline_trials.csv"\n',
-        1,
-    )
+    toml = _linked_toml(out, case.id, "incline", {"trials": "recordings/incline_trials.csv"})
     write_text_atomic(out / "dataset.toml", toml)
     mean, sd = float(np.mean(onset)), float(np.std(onset, ddof=1))
     concealment = {
@@ -500,9 +487,7 @@ def generate_guide(case: GuideCase, rig, out_dir: Path, seed: int, report):
     plan["h1_rise_mm"] = np.round(h1, 2)
     plan["h2_rise_mm"] = np.round(h2, 2)
     out = out_dir / "dataset"
-    if out.exists():
-        shutil.rmtree(out)
-    shutil.copytree(rig.dataset.root, out, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
+    _copy_dataset(rig.dataset, out)
     header = (
         f"# Synthetic pendulum swings '{case.id}' (potatodem synth): LIGGGHTS guide runs; "
         "H1 read to a fifth of H2's reading noise\n"
@@ -523,13 +508,7 @@ def generate_guide(case: GuideCase, rig, out_dir: Path, seed: int, report):
             f"{int(r[('h2_rise_mm', 'count')])}"
         )
     write_text_atomic(rec / "pendulum.csv", "\n".join(lines) + "\n")
-    toml = (out / "dataset.toml").read_text()
-    toml = re.sub(r'(?m)^name = "[^"]*"', f'name = "synth-{case.id}"', toml, count=1)
-    toml = toml.replace(
-        'recording = "recordings/pendulum.csv"\n',
-        'recording = "recordings/pendulum.csv"\ntrials = "recordings/pendulum_trials.csv"\n',
-        1,
-    )
+    toml = _linked_toml(out, case.id, "pendulum", {"trials": "recordings/pendulum_trials.csv"})
     write_text_atomic(out / "dataset.toml", toml)
     # concealment: one restitution fitted to the mean target rise per height (the
     # conventional inversion) must match every mean within the replicate sd
@@ -586,6 +565,23 @@ def _finish(case, answer: dict, dataset_dir: Path, out_dir: Path, headline: str)
         )
     write_json_atomic(out_dir / "answer.json", answer)
     return dataset_dir, answer
+
+
+def _copy_dataset(source, out: Path) -> None:
+    """A fresh copy of the source dataset's folder (its recordings are replaced after)."""
+    if out.exists():
+        shutil.rmtree(out)
+    shutil.copytree(source.root, out, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
+
+
+def _linked_toml(out: Path, case_id: str, recording: str, links: dict[str, str]) -> str:
+    """The copied dataset.toml renamed for the case, with ``links`` (key -> file) added
+    after the test's ``recording`` line."""
+    toml = (out / "dataset.toml").read_text()
+    toml = re.sub(r'(?m)^name = "[^"]*"', f'name = "synth-{case_id}"', toml, count=1)
+    line = f'recording = "recordings/{recording}.csv"\n'
+    added = "".join(f'{k} = "{v}"\n' for k, v in links.items())
+    return toml.replace(line, line + added, 1)
 
 
 def _hidden(case) -> str:
