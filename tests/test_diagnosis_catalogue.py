@@ -126,7 +126,7 @@ def test_cli_diagnose_without_arguments_is_a_usage_error(cli):
 def test_the_refitted_table_is_what_the_diagnosis_offers():
     """--list-effects says where each effect is refitted: exactly the candidates of each
     test's problem."""
-    from potatodem.diagnosis import drop_diag, guide_diag, incline_diag
+    from potatodem.diagnosis import drop_diag, guide_diag, hopper_diag, incline_diag
     from potatodem.diagnosis.catalogue import REFITTED
 
     offered: dict[str, set] = {}
@@ -134,6 +134,7 @@ def test_the_refitted_table_is_what_the_diagnosis_offers():
         ("drop", drop_diag.Problem),
         ("guide", guide_diag.GuideProblem),
         ("incline", incline_diag.InclineProblem),
+        ("hopper", hopper_diag.HopperProblem),
     ):
         for cand in problem.candidates:
             offered.setdefault(cand, set()).add(test)

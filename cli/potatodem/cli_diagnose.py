@@ -118,11 +118,11 @@ def diagnose_command(
 @_preset_option
 @_campaign_options
 def synth_command(case, list_cases, out, seed, source, preset, runs, workers, quiet):
-    """Write a synthetic drop dataset for CASE from LIGGGHTS runs with one hidden effect
+    """Write a synthetic dataset for CASE from LIGGGHTS runs with one hidden effect
     (or none), with its answer key beside it."""
     from potatodem.campaign import RunStore
     from potatodem.datasets import load_dataset
-    from potatodem.diagnosis import drop_model, guide_diag, incline_diag, synth
+    from potatodem.diagnosis import drop_model, guide_diag, hopper_diag, incline_diag, synth
     from potatodem.presets import get_preset
 
     if list_cases:
@@ -138,6 +138,7 @@ def synth_command(case, list_cases, out, seed, source, preset, runs, workers, qu
         "drop": drop_model.DropRig,
         "guide": guide_diag.GuideRigDiag,
         "incline": incline_diag.InclineRigDiag,
+        "hopper": hopper_diag.HopperRigDiag,
     }[spec.test]
     rig = rig_class(
         base, get_preset(preset), RunStore(_runs_dir(runs)), workers, _quiet if quiet else _stderr
@@ -153,6 +154,11 @@ def synth_command(case, list_cases, out, seed, source, preset, runs, workers, qu
         click.echo(
             f"{case}: conventional restitution {c['conventional_restitution']:.3f} matches "
             f"every mean target rise within {c['worst_sd']:.2f} sd (concealed)"
+        )
+    elif spec.test == "hopper":
+        click.echo(
+            f"{case}: conventional amplitude gain {c['conventional_gain']:.3f} matches every "
+            f"mean discharge time within {c['worst_sd']:.2f} sd (concealed)"
         )
     else:
         click.echo(

@@ -492,12 +492,13 @@ CATALOGUE: tuple[Effect, ...] = (
         id="session-drift",
         name="Drift over the test session",
         kind="set-up",
-        tests=frozenset({"drop", "guide", "incline"}),
+        tests=frozenset({"drop", "guide", "incline", "hopper"}),
         switch=(
             "No single LIGGGHTS switch: cut faces dry and suberise, tubers warm, the plate "
-            "collects sap. Model the property as linear in the trial's elapsed time, one "
-            "deck per trial with e(t) = e0 + beta t in `coefficientRestitution` (likewise "
-            "friction)."
+            "collects sap, a feeder's coil warms and its amplitude sags. Model the property "
+            "as linear in the trial's elapsed time, one deck per trial with e(t) = e0 + beta "
+            "t in `coefficientRestitution` (likewise friction, or the hopper's z0 in `fix "
+            "wig`)."
         ),
         parameters=(
             Parameter(
@@ -516,6 +517,17 @@ CATALOGUE: tuple[Effect, ...] = (
                 0.1,
                 0.0,
                 "typical: change of static friction per hour after cutting",
+                deviation=True,
+            ),
+            Parameter(
+                "amplitude_drift",
+                "1/h",
+                -0.5,
+                0.5,
+                0.0,
+                "typical: an electromagnetic feeder's amplitude sags by some per cent per "
+                "ten minutes while its coil warms; physical bound: at 0.5 per hour a "
+                "two-hour session would stall",
                 deviation=True,
             ),
         ),
@@ -612,10 +624,11 @@ CATALOGUE: tuple[Effect, ...] = (
         tests=frozenset({"hopper"}),
         switch=(
             "The decks move the bowl with `wiggle` (vertical) and `riggle` (about the axis) "
-            "in phase. A lag needs the vibration styles with a phase: `fix vz all "
-            "move/mesh mesh bowl viblin axis 0 0 1 order 1 amplitude Z0 phase 0 period P` "
-            "and `fix vr all move/mesh mesh bowl vibrot origin 0 0 0 axis 0 0 1 order 1 "
-            "amplitude PHI0 phase LAG period P` (LAG in rad)."
+            "in phase. A lag replaces the riggle by the vibration style with a phase: `fix "
+            "rig all move/mesh mesh bowl vibrot origin 0 0 0 axis 0 0 1 order 1 amplitude "
+            "PHI0 phase P period T`, PHI0 in rad; vibrot turns the bowl by PHI0 [cos(w t + "
+            "P) - cos(P)], so P = -LAG - pi/2 gives PHI0 sin(w t - LAG) (checked against the "
+            "riggle on the dumped bowl mesh). `hopper_spec(phase_lag_deg=)` renders it."
         ),
         parameters=(
             Parameter(
@@ -685,7 +698,9 @@ REFITTED: dict[str, tuple[str, ...]] = {
     "frame-rate": ("drop",),
     "height-datum": ("drop", "guide"),
     "specimen-mass-size": ("guide",),
-    "session-drift": ("drop", "guide", "incline"),
+    "session-drift": ("drop", "guide", "incline", "hopper"),
+    "excitation-amplitude": ("hopper",),
+    "excitation-phase-lag": ("hopper",),
 }
 
 

@@ -30,6 +30,9 @@ def _param_text(name: str, p: dict) -> str:
         "flesh_friction_ratio": "cut-face over skin friction",
         "target_mass_ratio": "target over striker mass",
         "mass_coupling": "coupling to the weighed mass ratio",
+        "amplitude_exponent": "amplitude exponent p in z0 ~ V^p",
+        "phase_lag_deg": "torsion phase lag (deg)",
+        "amplitude_drift": "amplitude drift per hour",
     }.get(name, name)
 
     def f(v):
@@ -43,6 +46,10 @@ def _detectable_text(effect: str, value: float) -> str:
         return f"{value * 1000:.2g} mm"
     if effect == "session-drift":
         return f"{value:.2g} per hour"
+    if effect == "excitation-phase-lag":
+        return f"{value:.2g}°"
+    if effect == "excitation-amplitude":
+        return f"exponent 1 ± {value:.2g}"
     return f"{value * 100:.2g} %"  # a factor's departure from 1
 
 
@@ -151,6 +158,50 @@ def confirm(problem, rig, selection, report) -> dict | None:
     return {"model": model.id, "theta": theta, "runs": rows, "max_ratio_difference": worst}
 
 
+def joint_check(per_test: dict) -> dict:
+    """Across tests: every effect accepted on one test, on each other diagnosed test whose
+    model it enters. There it was refitted too (its candidate list): if it was not accepted
+    there and adding it cost BIC, the two tests disagree beyond the other's noise. An effect
+    that enters no other diagnosed test's model leaves the others unchanged."""
+    rows, notes = [], []
+    for test, r in per_test.items():
+        for effect in r["accepted"]:
+            for other, o in per_test.items():
+                if other == test:
+                    continue
+                cand = next((c for c in o["candidates"] if c["id"] == effect), None)
+                if cand is None:
+                    rows.append(
+                        {
+                            "effect": effect,
+                            "accepted_on": test,
+                            "test": other,
+                            "status": "not in this test's model: unchanged",
+                        }
+                    )
+                    continue
+                worse = effect not in o["accepted"] and cand["delta_bic"] < -2.0
+                rows.append(
+                    {
+                        "effect": effect,
+                        "accepted_on": test,
+                        "test": other,
+                        "delta_bic": cand["delta_bic"],
+                        "accepted": effect in o["accepted"],
+                        "status": "worse beyond its noise" if worse else "consistent",
+                    }
+                )
+                if worse:
+                    notes.append(
+                        {
+                            "test": test,
+                            "text": f"Caution: {effect}, accepted here, fits the "
+                            f"{other} test worse (BIC up by {-cand['delta_bic']:.1f} there).",
+                        }
+                    )
+    return {"rows": rows, "notes": notes}
+
+
 def combined_verdict(verdicts) -> str:
     """One verdict over the tests: missing physics anywhere first, then a measurement
     issue, then an unexplained mismatch; no evidence only when every test says so."""
@@ -168,6 +219,8 @@ def residual_plot(problem, selection, path: Path) -> Path:
     xcol, xlabel = (
         ("release_height_mm", "release height (mm)")
         if problem.test in ("drop", "guide")
+        else ("voltage_v", "controller voltage (V)")
+        if problem.test == "hopper"
         else ("order", "trial (acquisition order)")
     )
     x = problem.obs.table[xcol].to_numpy(float)
@@ -177,7 +230,7 @@ def residual_plot(problem, selection, path: Path) -> Path:
         rng.uniform(-6, 6, len(x))
         if problem.test == "drop"
         else rng.uniform(-1.5, 1.5, len(x))
-        if problem.test == "guide"
+        if problem.test in ("guide", "hopper")
         else rng.uniform(-0.15, 0.15, len(x))
     )
     for ax, c in zip(axes[0], comps, strict=True):
@@ -206,7 +259,7 @@ def _views_json(rows):
     return [{k: v for k, v in r.items() if k != "key"} for r in rows]
 
 
-TESTS = ("drop", "guide", "incline")
+TESTS = ("drop", "guide", "incline", "hopper")
 
 
 def _test_result(problem, selection, confirmation, plot: Path, extra: dict) -> dict:
@@ -251,7 +304,7 @@ def _test_result(problem, selection, confirmation, plot: Path, extra: dict) -> d
                 "parameter": g.model.parameter,
                 "values": [float(v) for v in g.theta],
                 "heights_mm": [float(h * 1000) for h in g.heights_m],
-                "runs": g.runs,
+                "runs": g.runs if problem.test != "hopper" else [r["run"] for r in g.runs],
             }
             for k, g in problem.grids.items()
         },
@@ -273,7 +326,7 @@ def diagnose_dataset(
 ) -> dict:
     """Diagnose every single-body test of ``dataset`` that has recordings to diagnose (or
     the ``tests`` named), one combined verdict."""
-    from potatodem.diagnosis import guide_diag, incline_diag
+    from potatodem.diagnosis import guide_diag, hopper_diag, incline_diag
     from potatodem.errors import PotatodemError
 
     started = time.perf_counter()
@@ -320,6 +373,32 @@ def diagnose_dataset(
             selection = drop_diag.select(problem, report)
             plot = residual_plot(problem, selection, out_dir / "residuals-incline.png")
             per_test["incline"] = _test_result(problem, selection, None, plot, {})
+    if "hopper" in wanted:
+        problem, rig = hopper_diag.hopper_problem(
+            dataset, preset, store, workers, rng, bootstrap, report
+        )
+        if problem is None and tests:
+            raise PotatodemError(
+                f"{dataset.toml_path}: no tests.hopper.trials: the hopper diagnosis needs "
+                "per-test discharge times"
+            )
+        if problem is not None:
+            selection = drop_diag.select(problem, report)
+            confirmation = hopper_diag.confirm(problem, rig, selection, report)
+            plot = residual_plot(problem, selection, out_dir / "residuals-hopper.png")
+            surface = problem.grids[hopper_diag.GAIN.id]
+            extra = {
+                "surrogate": {
+                    "runs": surface.runs,
+                    "scatter_ln": surface.scatter,
+                    "gain_bounds": list(surface.gain_bounds),
+                    "lag_range_deg": list(surface.lag_range),
+                }
+            }
+            per_test["hopper"] = _test_result(problem, selection, confirmation, plot, extra)
+    joint = joint_check(per_test)
+    for line in joint["notes"]:
+        per_test[line["test"]]["statement"] += " " + line["text"]
     verdict = combined_verdict([r["verdict"] for r in per_test.values()])
     text = " ".join(r["statement"] for r in per_test.values())
     accepted = [a for r in per_test.values() for a in r["accepted"]]
@@ -332,6 +411,7 @@ def diagnose_dataset(
         "views": [v for r in per_test.values() for v in r["views"]],
         "candidates": [c for r in per_test.values() for c in r["candidates"]],
         "tests": per_test,
+        "joint": joint["rows"],
         "gate": {
             "delta_bic_min": drop_diag.GATE_BIC,
             "heldout_improvement_min": drop_diag.GATE_HELDOUT,

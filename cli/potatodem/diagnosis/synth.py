@@ -106,7 +106,33 @@ class GuideCase:
         return DropCase.expected_verdict.fget(self)
 
 
-CASES: dict[str, DropCase | InclineCase | GuideCase] = {
+@dataclass(frozen=True)
+class HopperCase:
+    """One synthetic hopper campaign: discharge tests at several voltages, each its own
+    LIGGGHTS hopper run (the dataset's bowl and mix at the preset's fidelity) under the
+    hidden excitation; stopwatch and half-load times read with the case's noise."""
+
+    id: str
+    effect: str | None
+    truth: dict = field(default_factory=dict)
+    voltages_v: tuple[float, ...] = (110.0, 130.0, 150.0, 170.0)
+    trials_per_voltage: int = 5
+    n_tubers: int = 8
+    stopwatch_s: float = 0.2  # sd of reading a time
+    minutes_per_trial: float = 4.0
+    limit_s: float = 180.0  # a run's vibration time limit
+    # the amplitude table measured (an accelerometer, its scale known to this relative sd)
+    # instead of the bundled placeholder; 0: the placeholder, its scale free
+    amplitude_accuracy: float = 0.0
+    note: str = ""
+    test = "hopper"
+
+    @property
+    def expected_verdict(self) -> str:
+        return DropCase.expected_verdict.fget(self)
+
+
+CASES: dict[str, DropCase | InclineCase | GuideCase | HopperCase] = {
     c.id: c
     for c in (
         DropCase(
@@ -177,6 +203,30 @@ CASES: dict[str, DropCase | InclineCase | GuideCase] = {
             note="tuber-tuber restitution falls by 0.06 per hour as the cut tubers wilt",
         ),
         GuideCase("guide-null", None, note="nothing hidden (weighed pairs)"),
+        HopperCase(
+            "hopper-amplitude-exponent",
+            "excitation-amplitude",
+            {"amplitude_exponent": 1.6},
+            note="the drive's amplitude grows as V^1.6, not in proportion to the voltage "
+            "(the proportional table is right near the mid voltage only)",
+        ),
+        HopperCase(
+            "hopper-phase-lag",
+            "excitation-phase-lag",
+            {"phase_lag_deg": 25.0},
+            amplitude_accuracy=0.03,
+            note="the torsion lags the lift by 25 deg (spring sets tuned apart); the "
+            "amplitudes are measured (3 % scale accuracy), yet a lower amplitude gain hides "
+            "the lag in the discharge times",
+        ),
+        HopperCase(
+            "hopper-session-drift",
+            "session-drift",
+            {"amplitude_drift": -0.2},
+            minutes_per_trial=6.0,
+            note="the amplitude sags by 0.2 per hour as the coil warms (a two-hour session)",
+        ),
+        HopperCase("hopper-null", None, note="nothing hidden"),
         DropCase(
             "drop-null-coarse",
             None,
@@ -236,6 +286,8 @@ def generate(case, rig, out_dir: Path, seed: int = 0, report=lambda line: None):
         return generate_incline(case, rig, out_dir, seed, report)
     if isinstance(case, GuideCase):
         return generate_guide(case, rig, out_dir, seed, report)
+    if isinstance(case, HopperCase):
+        return generate_hopper(case, rig, out_dir, seed, report)
     rng = np.random.default_rng([seed, sum(map(ord, case.id))])
     plan = _trial_plan(case, rng)
     truth = dict(case.truth)
@@ -552,15 +604,156 @@ def generate_guide(case: GuideCase, rig, out_dir: Path, seed: int, report):
     return _finish(case, answer, out, out_dir, "target rise")
 
 
+SYNTH_SEED = 1000  # the synthetic trials' LIGGGHTS seeds (the design's are below it)
+
+
+def generate_hopper(case: HopperCase, rig, out_dir: Path, seed: int, report):
+    """Discharge tests, each its own LIGGGHTS hopper run at the trial's true amplitude (and
+    lag), in random voltage order over the session; the times read with stopwatch noise."""
+    from potatodem.diagnosis import hopper_diag
+
+    rng = np.random.default_rng([seed, sum(map(ord, case.id))])
+    volts = np.repeat(np.asarray(case.voltages_v, float), case.trials_per_voltage)
+    n = len(volts)
+    order = rng.permutation(n)
+    plan = (
+        pd.DataFrame(
+            {
+                "trial_id": [f"H{i + 1:03d}" for i in range(n)],
+                "order": order + 1,
+                "elapsed_min": order * case.minutes_per_trial,
+                "voltage_v": volts,
+                "n_tubers": case.n_tubers,
+            }
+        )
+        .sort_values("order")
+        .reset_index(drop=True)
+    )
+    truth = dict(case.truth)
+    v = plan["voltage_v"].to_numpy(float)
+    hours = plan["elapsed_min"].to_numpy(float) / 60.0
+    v_ref = float(np.exp(np.log(v).mean()))
+    z0 = (
+        rig.table_z0_m(v)
+        * (v / v_ref) ** (truth.get("amplitude_exponent", 1.0) - 1.0)
+        * (1.0 + truth.get("amplitude_drift", 0.0) * (hours - hours.mean()))
+    )
+    lag = float(truth.get("phase_lag_deg", 0.0))
+    specs = [
+        rig.spec(
+            float(z),
+            lag,
+            SYNTH_SEED + 100 * seed + i,
+            case.n_tubers,
+            case.limit_s,
+            label=f"synth {case.id} {tid}",
+        )
+        for i, (z, tid) in enumerate(zip(z0, plan["trial_id"], strict=True))
+    ]
+    report(f"synth {case.id}: {n} LIGGGHTS hopper runs")
+    outcomes = rig.run(specs)
+    half, dis = [], []
+    for o in outcomes:
+        t = rig.times(o, case.n_tubers)
+        if t["discharge_s"] is None:
+            raise PotatodemError(
+                f"synth {case.id}: run {o.run_dir.name} did not discharge within "
+                f"{case.limit_s:g} s (choose a smaller effect)"
+            )
+        dis.append(t["discharge_s"] + rng.normal(0, case.stopwatch_s))
+        half.append(min(dis[-1], t["half_s"] + rng.normal(0, case.stopwatch_s)))
+    plan["half_s"] = np.round(half, 2)
+    plan["discharge_s"] = np.round(dis, 2)
+    out = out_dir / "dataset"
+    _copy_dataset(rig.dataset, out)
+    header = (
+        f"# Synthetic hopper discharges '{case.id}' (potatodem synth): LIGGGHTS hopper runs "
+        f"at the {rig.preset.name} preset's fidelity, {case.n_tubers} tubers; times read "
+        f"with a {case.stopwatch_s:g} s stopwatch sd\n"
+    )
+    write_text_atomic(out / "recordings" / "hopper_trials.csv", header + plan.to_csv(index=False))
+    toml = _linked_toml(out, case.id, "hopper", {"trials": "recordings/hopper_trials.csv"})
+    if case.amplitude_accuracy:
+        toml = _measured_amplitudes(out, toml, case.amplitude_accuracy)
+    write_text_atomic(out / "dataset.toml", toml)
+    # concealment: one amplitude gain fitted to the mean discharge time per voltage (the
+    # conventional validation, the table taken as right up to its scale) must match every
+    # mean within the replicate sd
+    obs = hopper_diag.load_hopper(_reload(out))
+    surface = rig.surface(obs, with_lag=False)
+    stats_v = plan.groupby("voltage_v")["discharge_s"].agg(["mean", "std", "count"])
+    vs = stats_v.index.to_numpy(float)
+    z_tab = rig.table_z0_m(vs)
+    gains = np.linspace(*surface.gain_bounds, 400)
+
+    def times(g):
+        return np.exp(surface.at("discharge", g * z_tab))
+
+    sd, mean = stats_v["std"].to_numpy(), stats_v["mean"].to_numpy()
+    cost = [np.sum(((times(g) - mean) / (sd / np.sqrt(stats_v["count"]))) ** 2) for g in gains]
+    best = float(gains[int(np.argmin(cost))])
+    off_sd = np.abs(times(best) - mean) / sd
+    concealment = {
+        "headline": "mean discharge time per voltage",
+        "conventional_gain": best,
+        "voltages_v": [float(x) for x in vs],
+        "mean_discharge_s": [float(x) for x in mean],
+        "sd_s": [float(x) for x in sd],
+        "predicted_s": [float(x) for x in times(best)],
+        "worst_height_mm": float(vs[int(np.argmax(off_sd))]),  # the worst condition (V)
+        "worst_sd": float(off_sd.max()),
+        "concealed": bool(np.all(off_sd <= 1.0)),
+    }
+    answer = {
+        "case": case.id,
+        "test": "hopper",
+        "effect": case.effect,
+        "expected_verdict": case.expected_verdict,
+        "truth": truth,
+        "seed": seed,
+        "protocol": {k: v for k, v in asdict(case).items() if k != "truth"},
+        "fidelity": rig.preset.name,
+        "z0_mm": [float(z * 1e3) for z in z0],
+        "runs": [o.run_dir.name for o in outcomes],
+        "concealment": concealment,
+    }
+    return _finish(case, answer, out, out_dir, "discharge time")
+
+
+def _measured_amplitudes(out: Path, toml: str, accuracy: float) -> str:
+    """The case's accelerometer: the amplitude table's values are the bowl's true ones
+    (read to ``accuracy`` in scale), marked measured."""
+    path = out / "recordings" / "hopper_amplitude.csv"
+    rows = [ln for ln in path.read_text().splitlines() if ln and not ln.startswith("#")]
+    header = (
+        "# Synthetic accelerometer readings (potatodem synth): the bowl's true vertical "
+        f"amplitudes, their scale known to {accuracy:.0%}\n"
+    )
+    write_text_atomic(path, header + "\n".join(rows) + "\n")
+    toml = toml.replace(
+        'amplitude_status = "placeholder"',
+        f'amplitude_status = "measured"\namplitude_accuracy = {accuracy:g}',
+        1,
+    )
+    return re.sub(r'(?m)^"tests\.hopper\.amplitude_recording" = .*\n', "", toml, count=1)
+
+
+def _reload(folder: Path):
+    from potatodem.datasets import load_dataset
+
+    return load_dataset(folder)
+
+
 def _finish(case, answer: dict, dataset_dir: Path, out_dir: Path, headline: str):
     """Refuse a case whose effect is not concealed (its dataset removed), else write the
     answer key beside the dataset."""
     concealment = answer["concealment"]
     if case.effect is not None and not concealment["concealed"]:
         shutil.rmtree(dataset_dir, ignore_errors=True)
+        unit = "V" if case.test == "hopper" else "mm"
         raise PotatodemError(
             f"synth {case.id}: not concealed — the conventional calibration misses the mean "
-            f"{headline} at {concealment['worst_height_mm']:g} mm by "
+            f"{headline} at {concealment['worst_height_mm']:g} {unit} by "
             f"{concealment['worst_sd']:.2f} sd (refused; choose a smaller effect)"
         )
     write_json_atomic(out_dir / "answer.json", answer)
@@ -592,6 +785,13 @@ def _hidden(case) -> str:
 
 def describe(case) -> str:
     hidden = _hidden(case)
+    if isinstance(case, HopperCase):
+        n = len(case.voltages_v) * case.trials_per_voltage
+        return (
+            f"{case.id}: {hidden}; {n} discharges of {case.n_tubers} tubers at "
+            f"{', '.join(f'{v:g}' for v in case.voltages_v)} V, stopwatch sd "
+            f"{case.stopwatch_s:g} s; {case.note}"
+        )
     if isinstance(case, GuideCase):
         n = len(case.heights_mm) * case.trials_per_height
         return (

@@ -248,13 +248,16 @@ def hopper_spec(
     mesh_dump_every_s: float | None = None,
     trace_every_s: float | None = None,
     bounding_radius_m: float | None = None,
+    phase_lag_deg: float = 0.0,
 ) -> RunSpec:
     """The hopper run: ``n_clumps`` of ``mix`` loaded, settled, vibrated at vertical
     amplitude ``z0_m`` (and torsional ``phi0_deg``, default from the springs) for at most
     ``vibrate_max_s``; ``seed`` picks other LIGGGHTS seeds (replicates).
     ``mesh_dump_every_s``: also write the moved bowl (``dump mesh/stl``) this often;
     ``trace_every_s``: also write every body's centre this often; ``bounding_radius_m``:
-    the mix's largest bounding radius when the caller has it (a Monte Carlo estimate)."""
+    the mix's largest bounding radius when the caller has it (a Monte Carlo estimate);
+    ``phase_lag_deg``: the torsion lags the vertical motion by this angle,
+    phi(t) = phi0 sin(2 pi f t - lag) (``vibrot``; the deck is unchanged at 0)."""
     if n_clumps < 1:
         raise PotatodemError("a hopper test needs at least one tuber")
     check_range("vertical amplitude z0 (mm)", z0_m * 1e3, 0.0, 5.0)
@@ -262,6 +265,7 @@ def hopper_spec(
     if phi0_deg is None:
         phi0_deg = rig.torsion_deg(z0_m)
     check_range("torsional amplitude phi0 (deg)", phi0_deg, 0.0, 10.0)
+    check_range("torsion phase lag (deg)", phase_lag_deg, -180.0, 180.0)
     shape = rig.shape()
     bounding = bounding_radius_m or mix.max_bounding_radius_m()
     fill_radius = shape.inner_radius_m - bounding - WALL_CLEARANCE_M
@@ -347,6 +351,11 @@ def hopper_spec(
         "phi0_deg": phi0_deg,
         "frequency_hz": rig.frequency_hz,
         "period_s": period,
+        # vibrot turns the bowl by A [cos(w t + p) - cos(p)]: p = -lag - pi/2 gives
+        # phi0 sin(w t - lag) plus a constant offset phi0 sin(lag)
+        "phase_lag_deg": float(phase_lag_deg),
+        "phi0_rad": math.radians(phi0_deg),
+        "vibrot_phase_rad": -math.radians(phase_lag_deg) - 0.5 * math.pi,
         "mesh_dump_every": mesh_dump_every,
         "trace_every": 0 if not trace_every_s else max(1, int(round(trace_every_s / dt))),
         "trace_file": TRACE_FILE,
@@ -396,6 +405,7 @@ def hopper_spec(
             "n_clumps": n_clumps,
             "z0_mm": z0_m * 1e3,
             "phi0_deg": phi0_deg,
+            **({"phase_lag_deg": float(phase_lag_deg)} if phase_lag_deg else {}),
             "gamma": acceleration_ratio(z0_m, rig.frequency_hz),
             "time_step_s": dt,
             "vibrate_max_s": context["vibrate_max_s"],

@@ -1,0 +1,513 @@
+"""Diagnosis of the vibratory hopper, on the drop test's machinery.
+
+Recordings: ``tests.hopper.trials`` — one row per discharge test: ``trial_id``, ``order``,
+``elapsed_min``, ``voltage_v``, ``n_tubers`` (loaded), ``discharge_s`` (the stopwatch: the
+last tuber out) and, optionally, ``half_s`` (the time half the load had left, read off the
+cumulative count). Components: the logarithms of the times (a replicate's scatter is about
+proportional to the time). The noise is each voltage's replicate scatter, pooled through a
+power law in the voltage, with a drift over the session taken out first.
+
+Model: the hopper deck of the validation (the dataset's bowl, mix and springs at the
+preset's fidelity) loaded with the recorded number of tubers and run in LIGGGHTS over a
+design of vertical amplitudes z0 (and, for the phase-lag candidate, torsion lags), each
+point with replicate seeds. The times' logarithms are fitted by a quadratic surface in
+ln z0 (and the lag): the surrogate, which averages the runs' own replicate scatter. The
+baseline is the amplitude table times one gain, refitted (the study's table is missing;
+even a measured one carries its sensor's calibration).
+
+Candidates:
+
+* ``excitation-amplitude``: z0 = gain z_table(V) (V / V_ref)^(p - 1), p the exponent;
+* ``excitation-phase-lag``: the torsion lags the vertical motion by ``phase_lag_deg``;
+* ``session-drift``: the amplitude drifts over the session (the coil warms), z0 (1 + a t).
+
+An accepted effect is confirmed by direct LIGGGHTS runs at its fitted value at every
+recorded voltage. The held-out score pools three folds (every third trial in turn).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from potatodem.campaign import RunStore, execute
+from potatodem.datasets import read_recording
+from potatodem.diagnosis import drop_diag
+from potatodem.diagnosis.catalogue import get_effect
+from potatodem.diagnosis.recordings import (
+    DropObservations,
+    _require,
+    _resolve,
+    noise_correlation,
+    noise_sd,
+)
+from potatodem.errors import DatasetError, PotatodemError
+from potatodem.presets import Preset
+
+TRIAL_COLUMNS = ("trial_id", "order", "elapsed_min", "voltage_v", "n_tubers", "discharge_s")
+OPTIONAL_COLUMNS = ("half_s",)
+COMPONENT_COLUMNS = {"half": "half_s", "discharge": "discharge_s"}
+LABELS = {
+    "half": "ln time until half the load was out",
+    "discharge": "ln discharge time (last tuber)",
+    "gain": "the amplitude gain against the measured table",
+}
+NOISE_COVARIATES = ("hours",)
+# the amplitude design: this far below the lowest and above the highest recorded z0
+Z0_MARGIN = (0.80, 1.25)
+Z0_LEVELS = 6
+BASE_SEEDS = 3  # replicate runs per amplitude at no lag
+# the lag candidate's extra runs (besides 0): a lagging torsion only (a leading one is not
+# refitted); at the smoke fidelity 20 deg slows the flow by a few per cent, 40 deg doubles
+# the times
+LAG_DESIGN_DEG = (10.0, 25.0, 40.0)
+LAG_Z0_LEVELS = 4
+LAG_SEEDS = 2
+LAG_SCALE_DEG = 30.0  # the surface's lag variable is lag / 30 deg
+# a measured amplitude table's scale is known to this relative sd unless the dataset says
+# (tests.hopper.amplitude_accuracy): an accelerometer's calibration (assumed)
+DEFAULT_AMPLITUDE_ACCURACY = 0.05
+MIN_TIME_LIMIT_S = 60.0
+MAX_TIME_LIMIT_S = 300.0
+GRID_SEED = 0  # replicate seeds of the design start here; synthetic trials use others
+CONFIRM_SEED = 500
+
+
+@dataclass(frozen=True)
+class HopperModel:
+    id: str = "hopper-gain"
+    parameter: str = "amplitude gain"
+
+    def describe(self, theta: float) -> str:
+        return f"the amplitude table times {theta:.3f}"
+
+
+GAIN = HopperModel()
+
+
+@dataclass
+class FlowSurface:
+    """ln time of each component as a quadratic in u = ln(z0 / z_ref) and d = lag / 30°,
+    fitted to replicate LIGGGHTS runs; ``gain_bounds`` keep the baseline's z0 inside the
+    design at every recorded voltage."""
+
+    model: HopperModel
+    z_ref_m: float
+    runs: list[dict]  # z0_m, lag_deg, seed, half_s, discharge_s, run
+    gain_bounds: tuple[float, float]
+    coef: dict = field(default_factory=dict)
+    scatter: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        z = np.array([r["z0_m"] for r in self.runs])
+        lag = np.array([r["lag_deg"] for r in self.runs])
+        self.u_range = (
+            float(np.log(z.min() / self.z_ref_m)),
+            float(np.log(z.max() / self.z_ref_m)),
+        )
+        self.lag_range = (float(lag.min()), float(lag.max()))
+        self.has_lag = self.lag_range[1] > self.lag_range[0]
+        for comp, col in COMPONENT_COLUMNS.items():
+            ok = [r for r in self.runs if r.get(col) is not None]
+            if len(ok) < 4:
+                continue
+            u = np.log(np.array([r["z0_m"] for r in ok]) / self.z_ref_m)
+            d = np.array([r["lag_deg"] for r in ok]) / LAG_SCALE_DEG
+            x = self._design(u, d)
+            y = np.log(np.array([r[col] for r in ok], float))
+            beta, *_ = np.linalg.lstsq(x, y, rcond=None)
+            resid = y - x @ beta
+            dof = max(1, len(y) - x.shape[1])
+            self.coef[comp] = beta
+            self.scatter[comp] = float(np.sqrt(resid @ resid / dof))
+        self.heights_m = np.array([])
+        self.theta = np.array(self.gain_bounds)
+
+    def _design(self, u, d):
+        cols = [np.ones_like(u), u, u * u]
+        if self.has_lag:
+            cols += [d, d * d, u * d]
+        return np.column_stack(cols)
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        return self.gain_bounds
+
+    def at(self, comp: str, z0_m, lag_deg=0.0) -> np.ndarray:
+        z0 = np.asarray(z0_m, float)
+        u = np.clip(np.log(np.maximum(z0, 1e-9) / self.z_ref_m), *self.u_range)
+        d = np.clip(np.broadcast_to(np.asarray(lag_deg, float), u.shape), *self.lag_range)
+        return self._design(u, d / LAG_SCALE_DEG) @ self.coef[comp]
+
+
+class HopperRigDiag:
+    """Hopper runs of the dataset's bowl and mix at any amplitude and lag."""
+
+    def __init__(self, dataset, preset: Preset, store: RunStore, workers: int = 1, report=None):
+        from potatodem.workflows.hopper import HopperCampaign, HopperProtocol
+
+        self.dataset, self.preset, self.store = dataset, preset, store
+        self.workers, self.report = workers, report or (lambda line: None)
+        protocol = HopperProtocol.from_dataset(dataset, preset)
+        self.campaign = HopperCampaign.build(dataset, preset, protocol)
+        self.card = self.campaign.card()
+        self.bounding = self.campaign.mix.max_bounding_radius_m()
+
+    def table_z0_m(self, voltage) -> np.ndarray:
+        return np.array([self.campaign.amplitudes.z0_m(v) for v in np.atleast_1d(voltage)])
+
+    def spec(self, z0_m, lag_deg, seed, n_tubers, limit_s, label=None):
+        from potatodem.experiments import hopper
+
+        phi0 = self.campaign.rig.torsion_deg(z0_m)
+        return hopper.hopper_spec(
+            self.card,
+            self.campaign.mix,
+            self.campaign.rig,
+            self.preset,
+            float(z0_m),
+            int(n_tubers),
+            float(limit_s),
+            label or f"hopper diagnosis z0 {z0_m * 1e3:.4f} mm lag {lag_deg:g} seed {seed}",
+            seed=int(seed),
+            phi0_deg=phi0,
+            bounding_radius_m=self.bounding,
+            phase_lag_deg=float(lag_deg),
+        )
+
+    def run(self, specs) -> list:
+        return execute(self.store, specs, workers=self.workers, report=self.report)
+
+    @staticmethod
+    def times(outcome, n_tubers: int) -> dict:
+        """The two observables of a run: half the load out, the last out (None: not
+        reached within the run's limit)."""
+        obs = outcome.result["observables"]
+        crossings = obs.get("crossing_times_s") or []
+        k = int(math.ceil(n_tubers / 2.0))
+        half = float(crossings[k - 1]) if len(crossings) >= k else None
+        return {"half_s": half, "discharge_s": obs.get("discharge_time_s")}
+
+    def design(self, z_lo, z_hi, with_lag: bool) -> list[tuple[float, float, int]]:
+        points = [
+            (float(z), 0.0, GRID_SEED + s)
+            for z in np.geomspace(z_lo, z_hi, Z0_LEVELS)
+            for s in range(BASE_SEEDS)
+        ]
+        if with_lag:
+            points += [
+                (float(z), lag, GRID_SEED + s)
+                for lag in LAG_DESIGN_DEG
+                for z in np.geomspace(z_lo, z_hi, LAG_Z0_LEVELS)
+                for s in range(LAG_SEEDS)
+            ]
+        return points
+
+    def surface(self, obs: DropObservations, with_lag: bool = True) -> FlowSurface:
+        table = obs.table
+        volts = np.sort(table["voltage_v"].unique())
+        z_tab = self.table_z0_m(volts)
+        z_lo, z_hi = Z0_MARGIN[0] * z_tab.min(), Z0_MARGIN[1] * z_tab.max()
+        n = int(table["n_tubers"].iloc[0])
+        limit = time_limit(table)
+        points = self.design(z_lo, z_hi, with_lag)
+        outcomes = self.run([self.spec(z, lag, s, n, limit) for z, lag, s in points])
+        runs = []
+        for (z, lag, s), o in zip(points, outcomes, strict=True):
+            runs.append(
+                {"z0_m": z, "lag_deg": lag, "seed": s, "run": o.run_dir.name, **self.times(o, n)}
+            )
+        missing = sum(r["discharge_s"] is None for r in runs)
+        if missing:
+            self.report(f"hopper design: {missing} of {len(runs)} runs did not discharge in time")
+        # the gain keeps g z_table(V) inside the design for every recorded voltage
+        bounds = (float(z_lo / z_tab.min()), float(z_hi / z_tab.max()))
+        return FlowSurface(GAIN, float(np.exp(np.log(z_tab).mean())), runs, bounds)
+
+
+def time_limit(table) -> float:
+    longest = float(table["discharge_s"].max())
+    return float(min(MAX_TIME_LIMIT_S, max(MIN_TIME_LIMIT_S, 3.0 * longest)))
+
+
+def load_hopper(dataset) -> DropObservations | None:
+    """Per-test discharge times (``tests.hopper.trials``), or None when there are none."""
+    path = _resolve(dataset, "tests.hopper.trials")
+    if path is None:
+        return None
+    rec = read_recording(path, "hopper-trials", optional_columns=OPTIONAL_COLUMNS)
+    _require(rec, TRIAL_COLUMNS, "hopper trials")
+    table = rec.table.copy()
+    if len(table) < 8:
+        raise DatasetError(path, f"{len(table)} trials: the diagnosis needs at least 8")
+    loads = table["n_tubers"].unique()
+    if len(loads) != 1:
+        raise DatasetError(
+            path, "every trial must load the same number of tubers", rec.row_lines[0], "n_tubers"
+        )
+    has_half = "half_s" in table.columns and table["half_s"].notna().all()
+    for i, row in enumerate(table.itertuples(index=False)):
+        line = rec.row_lines[i]
+        if not 1 <= float(row.n_tubers) <= 1000 or float(row.n_tubers) != int(row.n_tubers):
+            raise DatasetError(path, f"{row.n_tubers:g} tubers: 1 to 1000", line, "n_tubers")
+        if not 0.0 < float(row.voltage_v) <= 1000.0:
+            raise DatasetError(
+                path, f"voltage {row.voltage_v:g} V outside 0-1000 V", line, "voltage_v"
+            )
+        d = float(row.discharge_s)
+        if not 0.0 < d <= 3600.0:
+            raise DatasetError(
+                path, f"discharge time {d:g} s outside 0-3600 s", line, "discharge_s"
+            )
+        if has_half and not 0.0 < float(row.half_s) <= d:
+            raise DatasetError(
+                path,
+                f"half-load time {row.half_s:g} s must lie in (0, discharge time]",
+                line,
+                "half_s",
+            )
+    if table["voltage_v"].nunique() < 3:
+        raise DatasetError(path, "the diagnosis needs trials at three voltages or more")
+    components = ("half", "discharge") if has_half else ("discharge",)
+    for c in components:
+        table[c] = np.log(table[COMPONENT_COLUMNS[c]].to_numpy(float))
+    table["hours"] = table["elapsed_min"].astype(float) / 60.0
+    table["release_height_mm"] = table["voltage_v"].astype(float)  # the views' condition
+    sigma = noise_sd(table, components, by="voltage_v", covariates=NOISE_COVARIATES)
+    corr = (
+        noise_correlation(table, components, sigma, by="voltage_v", covariates=NOISE_COVARIATES)
+        if len(components) > 1
+        else None
+    )
+    return DropObservations(
+        "trials",
+        table,
+        sigma,
+        components,
+        f"{len(table)} hopper discharges ({path.name})",
+        None,
+        corr,
+    )
+
+
+class HopperProblem(drop_diag.Problem):
+    """The hopper's fitting problem: the log times per trial."""
+
+    test = "hopper"
+    base_model = GAIN
+    candidates = ("excitation-amplitude", "excitation-phase-lag", "session-drift")
+    contact: dict = {}
+    extra = {
+        "excitation-amplitude": "amplitude_exponent",
+        "excitation-phase-lag": "phase_lag_deg",
+        "session-drift": "amplitude_drift",
+    }
+    affects = {
+        "excitation-amplitude": ("half", "discharge"),
+        "excitation-phase-lag": ("half", "discharge"),
+        "session-drift": ("half", "discharge"),
+    }
+    covariates = (
+        ("voltage", "voltage_v", "trend"),
+        ("voltage", "voltage_v", "groups"),
+        ("session time", "hours", "trend"),
+    )
+    labels = LABELS
+    heldout_key, heldout_unit = "discharge_s", "s"
+    heldout_groups = {"session-drift": "session"}
+    default_group = "voltage_v"
+    z_table: np.ndarray | None = None  # each trial's table amplitude (set by hopper_problem)
+    # a measured amplitude table pins the gain: ln(gain) ~ N(0, gain_sd) (None: a
+    # placeholder table, the gain is free)
+    gain_sd: float | None = None
+
+    def _gain_z(self, x, data) -> float:
+        """The gain's departure from the measured table's scale, in its sd (the table is a
+        pseudo-observation, ln gain = 0, resampled in the bootstrap as ``_gain``)."""
+        observed = float(data.get("_gain", 0.0)) if data is not None else 0.0
+        return (math.log(max(float(x[0]), 1e-9)) - observed) / self.gain_sd
+
+    def _residuals(self, effects, x, data, rows):
+        r, pred = super()._residuals(effects, x, data, rows)
+        if self.gain_sd is not None:
+            r = np.append(r, self._gain_z(x, data))
+        return r, pred
+
+    def _standardised(self, effects, x, data, rows):
+        z, pred = super()._standardised(effects, x, data, rows)
+        if self.gain_sd is not None:
+            z["_gain"] = self._gain_z(x, data)
+        return z, pred
+
+    def simulate(self, fit) -> dict:
+        out = super().simulate(fit)
+        if self.gain_sd is not None:
+            out["_gain"] = math.log(float(fit.x[0])) + self.gain_sd * self.rng.standard_normal()
+        return out
+
+    def views(self, fit):
+        out = super().views(fit)
+        if self.gain_sd is not None:
+            z = float(fit.z["_gain"])
+            out[("the measured amplitude table", "its scale")] = (z * z, {"gain": z * z})
+        return out
+
+    def extra_range(self, name: str) -> tuple[float, float, float]:
+        effect = next(e for e, p in self.extra.items() if p == name)
+        par = next(p for p in get_effect(effect).parameters if p.name == name)
+        low, high = float(par.low), float(par.high)
+        if name == "phase_lag_deg":  # only as far as the lag design reaches
+            grid = self.grids[GAIN.id]
+            low, high = max(low, grid.lag_range[0]), min(high, grid.lag_range[1])
+        return low, high, float(par.off_value)
+
+    def describe_base(self, x) -> str:
+        return GAIN.describe(x[0])
+
+    def structure(self, effects):
+        return self.grids[GAIN.id], ("theta", *(self.extra[e] for e in effects))
+
+    def amplitudes(self, p: dict, table, z_table) -> np.ndarray:
+        volts = table["voltage_v"].to_numpy(float)
+        v_ref = float(np.exp(np.log(self.obs.table["voltage_v"].to_numpy(float)).mean()))
+        hours = table["hours"].to_numpy(float) - float(self.obs.table["hours"].mean())
+        z = p["theta"] * z_table * (volts / v_ref) ** (p.get("amplitude_exponent", 1.0) - 1.0)
+        return z * np.maximum(1.0 + p.get("amplitude_drift", 0.0) * hours, 0.05)
+
+    def predict(self, effects, x, rows=None) -> dict:
+        grid, names = self.structure(effects)
+        p = dict(zip(names, x, strict=True))
+        table = self.obs.table if rows is None else self.obs.table.iloc[rows]
+        z_table = self.z_table if rows is None else self.z_table[rows]
+        z0 = self.amplitudes(p, table, z_table)
+        lag = float(p.get("phase_lag_deg", 0.0))
+        return {c: grid.at(c, z0, lag) for c in self.obs.components}
+
+    def applicable(self) -> dict[str, str | None]:
+        t = self.obs.table
+        grid = self.grids[GAIN.id]
+        return {
+            "excitation-amplitude": None
+            if t["voltage_v"].nunique() >= 3
+            else "needs trials at three voltages or more",
+            "excitation-phase-lag": "the lag design was not run"
+            if not grid.has_lag
+            else None
+            if self.gain_sd is not None
+            else "needs a measured amplitude table (tests.hopper.amplitude_status = "
+            "'measured'): with the placeholder's free gain a lag's slowing at every voltage "
+            "is a lower amplitude",
+            "session-drift": None
+            if t["hours"].nunique() >= 3
+            else "needs each trial's time in the session (elapsed_min)",
+        }
+
+    def split(self):
+        order = self.obs.table["order"].to_numpy()
+        held = (order % 3) == 0
+        return np.flatnonzero(~held), np.flatnonzero(held), ["every third trial, in turn"]
+
+    def folds(self):
+        return self.interleaved_folds()
+
+    def heldout_error(self, data, pred, test, groups) -> float:
+        err = np.exp(data["discharge"][test]) - np.exp(pred["discharge"])
+        return float(np.sqrt(np.mean([err[g].mean() ** 2 for g in groups])))
+
+    def conservation(self) -> list[dict]:
+        return []
+
+    def heldout_phrase(self, before: dict, after: dict) -> str:
+        return (
+            f"the held-out trials' mean discharge-time error per {before['conditions']} fell "
+            f"from {before['discharge_s']:.2f} s to {after['discharge_s']:.2f} s"
+        )
+
+
+def hopper_problem(dataset, preset, store, workers, rng, bootstrap, report, with_lag=True):
+    obs = load_hopper(dataset)
+    if obs is None:
+        return None, None
+    report(f"hopper test: {obs.source}")
+    rig = HopperRigDiag(dataset, preset, store, workers, report)
+    try:
+        z_table = rig.table_z0_m(obs.table["voltage_v"].to_numpy(float))
+    except DatasetError as exc:
+        raise PotatodemError(f"{dataset.toml_path}: tests.hopper.trials: {exc}") from None
+    surface = rig.surface(obs, with_lag=with_lag)
+    for c in obs.components:
+        if c not in surface.coef:
+            raise PotatodemError(
+                f"the hopper design gave too few finished runs to model the {LABELS[c]}"
+            )
+    problem = HopperProblem(obs, {GAIN.id: surface}, rng, bootstrap)
+    problem.z_table = z_table
+    amplitudes = rig.campaign.amplitudes
+    if amplitudes.status == "measured":
+        accuracy = dataset.get("tests.hopper.amplitude_accuracy", None)
+        problem.gain_sd = float(accuracy) if accuracy is not None else DEFAULT_AMPLITUDE_ACCURACY
+        problem.notes = (
+            f"The amplitude table is measured: its scale is held to {problem.gain_sd:.0%} "
+            + ("(tests.hopper.amplitude_accuracy)." if accuracy is not None else "(assumed)."),
+        )
+    else:
+        problem.notes = (
+            "The amplitude table is a placeholder: its scale (the gain) is free, only its "
+            "shape with voltage is tested.",
+        )
+    return problem, rig
+
+
+def confirm(problem: HopperProblem, rig: HopperRigDiag, selection, report) -> dict | None:
+    """Direct LIGGGHTS runs at the accepted effects' fitted values, two seeds at every
+    recorded voltage, compared with the surrogate."""
+    if not selection["accepted"]:
+        return None
+    final = selection["final"]
+    p = final.params()
+    table = problem.obs.table
+    volts = np.sort(table["voltage_v"].unique())
+    first = table.groupby("voltage_v").head(1).set_index("voltage_v").loc[volts].reset_index()
+    z_tab = rig.table_z0_m(volts)
+    z0 = problem.amplitudes(p, first.assign(hours=float(table["hours"].mean())), z_tab)
+    lag = float(p.get("phase_lag_deg", 0.0))
+    n = int(table["n_tubers"].iloc[0])
+    limit = time_limit(table)
+    specs = [rig.spec(z, lag, CONFIRM_SEED + s, n, limit) for z in z0 for s in range(2)]
+    outcomes = rig.run(specs)
+    grid = problem.grids[GAIN.id]
+    rows = []
+    for i, v in enumerate(volts):
+        pair = [rig.times(o, n) for o in outcomes[2 * i : 2 * i + 2]]
+        row = {
+            "voltage_v": float(v),
+            "z0_mm": float(z0[i] * 1e3),
+            "runs": [o.run_dir.name for o in outcomes[2 * i : 2 * i + 2]],
+        }
+        for c in problem.obs.components:
+            vals = [t[COMPONENT_COLUMNS[c]] for t in pair if t[COMPONENT_COLUMNS[c]] is not None]
+            row[f"{c}_direct"] = float(np.mean(np.log(vals))) if vals else None
+            row[f"{c}_surrogate"] = float(grid.at(c, z0[i], lag))
+        rows.append(row)
+    diffs = [
+        abs(r[f"{c}_direct"] - r[f"{c}_surrogate"])
+        for r in rows
+        for c in problem.obs.components
+        if r[f"{c}_direct"] is not None
+    ]
+    worst = max(diffs) if diffs else float("nan")
+    # two replicate runs scatter about the surface by its own scatter over sqrt(2)
+    expected = max(grid.scatter.get(c, 0.0) for c in problem.obs.components) / math.sqrt(2.0)
+    report(
+        f"confirmed with {len(specs)} direct LIGGGHTS runs: ln time within {worst:.3f} of the "
+        f"surrogate (a pair of runs scatters {expected:.3f})"
+    )
+    return {
+        "effects": list(selection["accepted"]),
+        "fit": p,
+        "runs": rows,
+        "max_log_difference": worst,
+        "pair_scatter": expected,
+    }

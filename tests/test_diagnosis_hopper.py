@@ -1,0 +1,174 @@
+"""The hopper diagnosis without LIGGGHTS: a flow surface of known shape (fitted to runs drawn
+from it, as to LIGGGHTS runs), the three candidates, the measured table's hold on the gain,
+and bad trial rows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from potatodem.diagnosis import drop_diag, hopper_diag
+from potatodem.diagnosis.recordings import DropObservations, noise_correlation, noise_sd
+from potatodem.errors import DatasetError
+
+Z_REF = 0.33e-3
+VOLTS = (110.0, 130.0, 150.0, 170.0)
+
+
+def _ln_half(z0, lag):
+    """ln of the half-load time: about t ~ z0^-0.9, a lag slowing it quadratically (as the
+    smoke-fidelity LIGGGHTS runs: a few per cent at 20 deg, twice as long at 40 deg)."""
+    u = np.log(z0 / Z_REF)
+    d = lag / hopper_diag.LAG_SCALE_DEG
+    return np.log(12.0) - 0.9 * u + 0.1 * u * u + 0.05 * d + 0.35 * d * d
+
+
+def _surface():
+    runs = []
+    for lag in (0.0, *hopper_diag.LAG_DESIGN_DEG):
+        for z in np.geomspace(0.2e-3, 0.5e-3, 6):
+            half = float(np.exp(_ln_half(z, lag)))
+            runs.append(
+                {
+                    "z0_m": z,
+                    "lag_deg": lag,
+                    "seed": 0,
+                    "run": "-",
+                    "half_s": half,
+                    "discharge_s": 1.5 * half,
+                }  # fmt: skip
+            )
+    return hopper_diag.FlowSurface(hopper_diag.GAIN, Z_REF, runs, (0.6, 1.5))
+
+
+def _table_z0(v):
+    return 2.35e-6 * np.asarray(v, float)  # the bundled placeholder: z0 proportional to V
+
+
+def _problem(truth, seed=0, per_voltage=5, gain_sd=None):
+    rng = np.random.default_rng(seed)
+    v = np.repeat(VOLTS, per_voltage)
+    n = len(v)
+    order = rng.permutation(n) + 1
+    table = pd.DataFrame(
+        {
+            "trial_id": [f"H{i}" for i in range(n)],
+            "order": order,
+            "elapsed_min": (order - 1) * 4.0,
+            "voltage_v": v,
+            "n_tubers": 8,
+        }
+    )
+    table["hours"] = table["elapsed_min"] / 60
+    table["release_height_mm"] = v
+    hours = table["hours"].to_numpy() - table["hours"].mean()
+    v_ref = np.exp(np.log(v).mean())
+    z0 = (
+        truth.get("gain", 1.0)
+        * _table_z0(v)
+        * (v / v_ref) ** (truth.get("amplitude_exponent", 1.0) - 1.0)
+        * (1 + truth.get("amplitude_drift", 0.0) * hours)
+    )
+    common = rng.normal(0, 0.08, n)  # a run's own luck moves both times
+    table["half"] = _ln_half(z0, truth.get("phase_lag_deg", 0.0)) + common
+    table["discharge"] = table["half"] + np.log(1.5) + common + rng.normal(0, 0.1, n)
+    table["discharge_s"] = np.exp(table["discharge"])
+    comps = ("half", "discharge")
+    sigma = noise_sd(table, comps, by="voltage_v", covariates=("hours",))
+    corr = noise_correlation(table, comps, sigma, by="voltage_v", covariates=("hours",))
+    obs = DropObservations("trials", table, sigma, comps, "test", None, corr)
+    problem = hopper_diag.HopperProblem(
+        obs, {hopper_diag.GAIN.id: _surface()}, np.random.default_rng(seed), 199
+    )
+    problem.z_table = _table_z0(v)
+    problem.gain_sd = gain_sd
+    return problem
+
+
+def test_the_surface_reproduces_the_runs_it_was_fitted_to():
+    s = _surface()
+    z = np.array([0.25e-3, 0.4e-3])
+    assert s.at("half", z, 25.0) == pytest.approx(_ln_half(z, 25.0), abs=1e-9)
+    assert s.scatter["half"] == pytest.approx(0.0, abs=1e-9)
+    # outside the design the surface is held at its edge, not extrapolated
+    assert s.at("half", 1e-3) == pytest.approx(s.at("half", 0.5e-3))
+
+
+@pytest.mark.parametrize(
+    "truth,expected,name,gain_sd",
+    [
+        ({"amplitude_exponent": 1.6}, "excitation-amplitude", "amplitude_exponent", None),
+        ({"amplitude_drift": -0.25}, "session-drift", "amplitude_drift", None),
+        ({"phase_lag_deg": 30.0}, "excitation-phase-lag", "phase_lag_deg", 0.03),
+    ],
+)
+def test_a_hidden_excitation_effect_is_found_and_recovered(truth, expected, name, gain_sd):
+    problem = _problem(truth, gain_sd=gain_sd)
+    sel = drop_diag.select(problem)
+    assert sel["mismatches"], "the baseline should miss the recordings"
+    assert sel["accepted"][:1] == [expected], [(c["id"], c["reason"]) for c in sel["candidates"]]
+    cand = next(c for c in sel["candidates"] if c["id"] == expected)
+    lo, hi = cand["parameters"][name]["interval_95"]
+    assert lo < truth[name] < hi
+
+
+def test_a_lag_under_a_free_gain_is_not_claimed():
+    """With a placeholder amplitude table the gain is free and absorbs a lag's slowing at
+    every voltage: no effect may be claimed from the times alone."""
+    sel = drop_diag.select(_problem({"phase_lag_deg": 30.0}))
+    assert "excitation-phase-lag" not in sel["accepted"]
+    assert "measured amplitude table" in sel["not_testable"]["excitation-phase-lag"]
+    assert sel["baseline"].x[0] < 0.9  # the gain took the lag's slowing
+
+
+def test_nothing_hidden_accepts_nothing():
+    for seed in (1, 2):
+        sel = drop_diag.select(_problem({}, seed=seed, gain_sd=0.05))
+        assert sel["accepted"] == [], [(c["id"], c["reason"]) for c in sel["candidates"]]
+
+
+def test_the_measured_table_holds_the_gain():
+    free = _problem({"gain": 0.8}).fit(())
+    held = _problem({"gain": 0.8}, gain_sd=0.03).fit(())
+    assert free.x[0] == pytest.approx(0.8, abs=0.05)
+    assert held.x[0] > free.x[0]
+    assert held.chi2 > free.chi2 + 10
+
+
+def _write_trials(tmp_path, rows):
+    header = "trial_id,order,elapsed_min,voltage_v,n_tubers,discharge_s,half_s\n"
+    (tmp_path / "trials.csv").write_text(header + "".join(r + "\n" for r in rows))
+
+    class Dataset:
+        root = tmp_path
+        toml_path = tmp_path / "dataset.toml"
+
+        def get(self, key, default=None):
+            return "trials.csv" if key == "tests.hopper.trials" else default
+
+    return Dataset()
+
+
+GOOD = [f"H{i},{i},{4 * i},{110 + 20 * (i % 4)},8,{20 + i % 4},{11 + i % 4}" for i in range(1, 9)]
+
+
+def test_good_trials_load_as_log_times(tmp_path):
+    obs = hopper_diag.load_hopper(_write_trials(tmp_path, GOOD))
+    assert obs.components == ("half", "discharge")
+    assert obs.table["discharge"].iloc[0] == pytest.approx(np.log(21.0))
+
+
+@pytest.mark.parametrize(
+    "row,column,needle",
+    [
+        ("H9,9,36,130,8,-3,2", "discharge_s", "discharge time"),
+        ("H9,9,36,130,8,20,25", "half_s", "half-load time"),
+        ("H9,9,36,130,9,20,10", "n_tubers", "same number of tubers"),
+    ],
+)
+def test_a_bad_trial_row_names_its_line_and_column(tmp_path, row, column, needle):
+    ds = _write_trials(tmp_path, [*GOOD, row])
+    with pytest.raises(DatasetError) as info:
+        hopper_diag.load_hopper(ds)
+    text = str(info.value)
+    assert column in text and needle in text
