@@ -109,12 +109,22 @@ def test_cli_list_effects(cli):
 
 def test_cli_diagnose_refuses_an_unknown_test_in_one_line(cli, tmp_path):
     result = CliRunner().invoke(
+        cli, ["diagnose", "dutch15", "--tests", "repose", "--out", str(tmp_path)]
+    )
+    assert result.exit_code == 2
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1
+    assert "no test 'repose'" in lines[0]
+
+
+def test_cli_diagnose_hopper_without_trials_says_what_is_missing(cli, tmp_path):
+    result = CliRunner().invoke(
         cli, ["diagnose", "dutch15", "--tests", "hopper", "--out", str(tmp_path)]
     )
     assert result.exit_code == 2
     lines = result.output.strip().splitlines()
     assert len(lines) == 1
-    assert "no test 'hopper'" in lines[0]
+    assert "no tests.hopper.trials" in lines[0]
 
 
 def test_cli_diagnose_without_arguments_is_a_usage_error(cli):

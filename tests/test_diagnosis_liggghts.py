@@ -80,3 +80,28 @@ def test_concealed_mass_ratio_on_the_guide_is_found_blind(guide_rig, tmp_path):
     assert lo <= 1.0 <= hi and lo > 0.0
     confirmation = result["tests"]["guide"]["confirmation"]
     assert confirmation["runs"] and confirmation["max_speed_difference"] < 0.02
+
+
+@pytest.fixture(scope="module")
+def hopper_rig(rig):
+    from potatodem.diagnosis import hopper_diag
+
+    return hopper_diag.HopperRigDiag(rig.dataset, rig.preset, rig.store, workers=2)
+
+
+def test_concealed_amplitude_exponent_on_the_hopper_is_found_blind(hopper_rig, tmp_path):
+    """Discharges of 8 tubers at four voltages, the bowl's amplitude growing as V^1.6 while
+    the table says V^1; one amplitude gain still matches every voltage's mean discharge
+    time within its replicate sd."""
+    answer, result = _blind(hopper_rig, "hopper-amplitude-exponent", 0, tmp_path)
+    assert answer["concealment"]["concealed"]
+    assert result["verdict"] == "measurement-issue"
+    assert result["accepted"][:1] == ["excitation-amplitude"], result["statement"]
+    top = result["candidates"][0]
+    lo, hi = top["parameters"]["amplitude_exponent"]["interval_95"]
+    assert lo <= 1.6 <= hi and lo > 1.0
+    confirmation = result["tests"]["hopper"]["confirmation"]
+    assert len(confirmation["runs"]) == 4
+    # two direct runs per voltage scatter about the surface; within 3 of their sd
+    assert confirmation["max_log_difference"] < 3 * confirmation["pair_scatter"] + 0.05
+    assert "excitation-phase-lag" in result["tests"]["hopper"]["not_testable"]

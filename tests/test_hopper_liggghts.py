@@ -32,7 +32,9 @@ def harmonic_fit(t, y, omega):
 
 
 @pytest.mark.liggghts
-def test_the_bowl_moves_with_the_set_amplitudes_in_phase_and_the_run_completes(tmp_path):
+@pytest.mark.parametrize("lag_deg", [0.0, 30.0])
+def test_the_bowl_moves_with_the_set_amplitudes_in_phase_and_the_run_completes(tmp_path, lag_deg):
+    """In phase (riggle), or with the torsion lagging by ``lag_deg`` (vibrot)."""
     dataset = load_dataset("dutch15")
     preset = get_preset("smoke")
     rig = hopper.HopperRig.from_dataset(dataset, preset)
@@ -49,7 +51,10 @@ def test_the_bowl_moves_with_the_set_amplitudes_in_phase_and_the_run_completes(t
         0.25,
         "hopper smoke",
         mesh_dump_every_s=0.0025,
+        phase_lag_deg=lag_deg,
     )
+    assert ("mesh bowl vibrot" in spec.deck) == bool(lag_deg)
+    assert ("mesh bowl riggle" in spec.deck) != bool(lag_deg)
     outcome = RunStore(tmp_path / "runs").run(spec)
     obs = outcome.result["observables"]
     # the run completes: loaded, settled, vibrated for its time, read back
@@ -86,8 +91,10 @@ def test_the_bowl_moves_with_the_set_amplitudes_in_phase_and_the_run_completes(t
     phi_amp, phi_phase, _ = harmonic_fit(taus, np.array(turns), omega)
     assert z_amp == pytest.approx(z0, rel=0.01)
     assert math.degrees(phi_amp) == pytest.approx(phi0_deg, rel=0.01)
-    # in phase, both starting upward and right-handed about +z (the track's rising sense)
-    assert abs(z_phase) < 0.05 and abs(phi_phase - z_phase) < 0.01
+    # both starting upward and right-handed about +z (the track's rising sense), the
+    # torsion lagging by the lag set: phi0 sin(w t - lag)
+    assert abs(z_phase) < 0.05
+    assert phi_phase - z_phase == pytest.approx(-math.radians(lag_deg), abs=0.01)
     assert abs(z_offset) < 0.05 * z0  # LIGGGHTS's explicit mesh update: offset ~ z0 w dt / 2
 
 

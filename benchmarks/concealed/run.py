@@ -1,5 +1,5 @@
-"""Blind scoring of ``potatodem diagnose`` on synthetic drop, pendulum and tilting-plane
-campaigns with a concealed effect (and null cases with nothing hidden).
+"""Blind scoring of ``potatodem diagnose`` on synthetic drop, pendulum, tilting-plane and
+hopper campaigns with a concealed effect (and null cases with nothing hidden).
 
 For every case and seed: ``potatodem synth`` writes the dataset from LIGGGHTS runs (its
 answer key beside it), ``potatodem diagnose`` runs on the dataset alone, and the score
@@ -8,8 +8,13 @@ the reported 95 % interval, the held-out heights predicted better; on a null cas
 accepted effect is a false acceptance. Prints the score table and the cost; writes
 ``score.json`` in ``--out``.
 
+The hopper (bulk) cases run at ``--bulk-preset`` (default ``smoke``: the bowl at 0.6 of the
+study's size, 6-sphere clumps, 8 tubers per discharge), a reduced fidelity: a quick-preset
+hopper run costs about a minute, a smoke one about ten seconds.
+
     python benchmarks/concealed/run.py --seeds 0 1 2 --preset quick
     python benchmarks/concealed/run.py --cases drop-frame-rate drop-null --seeds 0 --preset smoke
+    python benchmarks/concealed/run.py --cases hopper-null hopper-phase-lag --seeds 0 1 2
 """
 
 from __future__ import annotations
@@ -25,7 +30,13 @@ sys.path.insert(0, str(ROOT / "cli"))
 
 from potatodem.campaign import RunStore, write_json_atomic  # noqa: E402
 from potatodem.datasets import load_dataset  # noqa: E402
-from potatodem.diagnosis import drop_model, guide_diag, incline_diag, synth  # noqa: E402
+from potatodem.diagnosis import (  # noqa: E402
+    drop_model,
+    guide_diag,
+    hopper_diag,
+    incline_diag,
+    synth,
+)
 from potatodem.diagnosis.diagnose import diagnose_dataset  # noqa: E402
 from potatodem.errors import PotatodemError  # noqa: E402
 from potatodem.presets import get_preset  # noqa: E402
@@ -78,20 +89,31 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", nargs="*", default=list(synth.CASES))
     ap.add_argument("--seeds", nargs="*", type=int, default=[0, 1, 2])
     ap.add_argument("--preset", default="quick")
+    ap.add_argument("--bulk-preset", default="smoke", help="fidelity of the hopper cases")
     ap.add_argument("--bootstrap", type=int, default=499)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--runs", type=Path, default=ROOT / "potatodem-results" / "runs")
     ap.add_argument("--out", type=Path, default=ROOT / "potatodem-results" / "concealed")
     args = ap.parse_args(argv)
 
-    preset = get_preset(args.preset)
     store = RunStore(args.runs)
     base = load_dataset("dutch15")
-    rigs = {
-        "drop": drop_model.DropRig(base, preset, store, args.workers),
-        "incline": incline_diag.InclineRigDiag(base, preset, store, args.workers),
-        "guide": guide_diag.GuideRigDiag(base, preset, store, args.workers),
+    rig_classes = {
+        "drop": drop_model.DropRig,
+        "incline": incline_diag.InclineRigDiag,
+        "guide": guide_diag.GuideRigDiag,
+        "hopper": hopper_diag.HopperRigDiag,
     }
+    rigs: dict = {}
+
+    def fidelity(test: str):
+        return get_preset(args.bulk_preset if test == "hopper" else args.preset)
+
+    def rig(test: str):
+        if test not in rigs:
+            rigs[test] = rig_classes[test](base, fidelity(test), store, args.workers)
+        return rigs[test]
+
     rows = []
     started = time.perf_counter()
     for case_id in args.cases:
@@ -100,7 +122,7 @@ def main(argv=None) -> int:
             folder = args.out / args.preset / f"{case_id}-{seed}"
             t0 = time.perf_counter()
             try:
-                dataset_dir, answer = synth.generate(case, rigs[case.test], folder, seed)
+                dataset_dir, answer = synth.generate(case, rig(case.test), folder, seed)
             except PotatodemError as exc:
                 rows.append({"case": case_id, "seed": seed, "refused": str(exc)})
                 print(f"{case_id} seed {seed}: refused: {exc}", flush=True)
@@ -108,7 +130,7 @@ def main(argv=None) -> int:
             t1 = time.perf_counter()
             result = diagnose_dataset(
                 load_dataset(dataset_dir),
-                preset,
+                fidelity(case.test),
                 store,
                 folder / "diagnosis",
                 workers=args.workers,
@@ -117,7 +139,13 @@ def main(argv=None) -> int:
                 tests=(case.test,),
             )
             row = score(answer, result)
-            row.update({"synth_s": t1 - t0, "diagnose_s": time.perf_counter() - t1})
+            row.update(
+                {
+                    "synth_s": t1 - t0,
+                    "diagnose_s": time.perf_counter() - t1,
+                    "fidelity": fidelity(case.test).name,
+                }
+            )
             rows.append(row)
             print(json.dumps(row), flush=True)
             # after every case-seed, so that a stopped benchmark keeps its rows
@@ -130,7 +158,7 @@ def main(argv=None) -> int:
         args.out / args.preset / "score.json", {"rows": rows, "wall_s": total, "complete": True}
     )
     print()
-    print(table(rows, args.preset, total))
+    print(table(rows, f"{args.preset} (hopper: {args.bulk_preset})", total))
     return 0
 
 

@@ -52,9 +52,10 @@ DIAGNOSIS_DIR = "diagnose"
 @click.option(
     "--tests",
     default=None,
-    metavar="drop,guide,incline",
-    help="Tests to diagnose [default: the drop and pendulum (guide) tests, and the incline "
-    "when the dataset has per-trial onsets (tests.incline.trials)].",
+    metavar="drop,guide,incline,hopper",
+    help="Tests to diagnose [default: the drop and pendulum (guide) tests, the incline "
+    "when the dataset has per-trial onsets (tests.incline.trials) and the hopper when it "
+    "has per-test discharge times (tests.hopper.trials)].",
 )
 @_campaign_options
 @click.option("--json", "as_json", is_flag=True, help="Print diagnosis.json on stdout.")

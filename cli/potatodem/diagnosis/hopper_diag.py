@@ -69,8 +69,9 @@ LAG_SCALE_DEG = 30.0  # the surface's lag variable is lag / 30 deg
 # a measured amplitude table's scale is known to this relative sd unless the dataset says
 # (tests.hopper.amplitude_accuracy): an accelerometer's calibration (assumed)
 DEFAULT_AMPLITUDE_ACCURACY = 0.05
-MIN_TIME_LIMIT_S = 60.0
-MAX_TIME_LIMIT_S = 300.0
+# every design run's vibration limit: one value whatever the recordings (so that every
+# dataset of a bowl shares the design's runs); a run stops once the load is out
+TIME_LIMIT_S = 180.0
 GRID_SEED = 0  # replicate seeds of the design start here; synthetic trials use others
 CONFIRM_SEED = 500
 
@@ -228,8 +229,9 @@ class HopperRigDiag:
 
 
 def time_limit(table) -> float:
-    longest = float(table["discharge_s"].max())
-    return float(min(MAX_TIME_LIMIT_S, max(MIN_TIME_LIMIT_S, 3.0 * longest)))
+    """The runs' vibration limit: :data:`TIME_LIMIT_S`, or three times the longest recorded
+    discharge when that is longer (a slow bowl)."""
+    return float(max(TIME_LIMIT_S, 3.0 * float(table["discharge_s"].max())))
 
 
 def load_hopper(dataset) -> DropObservations | None:
@@ -392,13 +394,13 @@ class HopperProblem(drop_diag.Problem):
             "excitation-amplitude": None
             if t["voltage_v"].nunique() >= 3
             else "needs trials at three voltages or more",
-            "excitation-phase-lag": "the lag design was not run"
-            if not grid.has_lag
+            "excitation-phase-lag": "needs a measured amplitude table "
+            "(tests.hopper.amplitude_status = 'measured'): with the placeholder's free gain "
+            "a lag's slowing at every voltage is a lower amplitude"
+            if self.gain_sd is None
             else None
-            if self.gain_sd is not None
-            else "needs a measured amplitude table (tests.hopper.amplitude_status = "
-            "'measured'): with the placeholder's free gain a lag's slowing at every voltage "
-            "is a lower amplitude",
+            if grid.has_lag
+            else "the lag design was not run",
             "session-drift": None
             if t["hours"].nunique() >= 3
             else "needs each trial's time in the session (elapsed_min)",
@@ -426,7 +428,10 @@ class HopperProblem(drop_diag.Problem):
         )
 
 
-def hopper_problem(dataset, preset, store, workers, rng, bootstrap, report, with_lag=True):
+def hopper_problem(dataset, preset, store, workers, rng, bootstrap, report):
+    """The hopper's problem and rig, or (None, None) without ``tests.hopper.trials``. The
+    lag design is run only with a measured amplitude table (else the lag is not testable:
+    :meth:`HopperProblem.applicable`)."""
     obs = load_hopper(dataset)
     if obs is None:
         return None, None
@@ -436,7 +441,8 @@ def hopper_problem(dataset, preset, store, workers, rng, bootstrap, report, with
         z_table = rig.table_z0_m(obs.table["voltage_v"].to_numpy(float))
     except DatasetError as exc:
         raise PotatodemError(f"{dataset.toml_path}: tests.hopper.trials: {exc}") from None
-    surface = rig.surface(obs, with_lag=with_lag)
+    measured = rig.campaign.amplitudes.status == "measured"
+    surface = rig.surface(obs, with_lag=measured)
     for c in obs.components:
         if c not in surface.coef:
             raise PotatodemError(
@@ -444,8 +450,7 @@ def hopper_problem(dataset, preset, store, workers, rng, bootstrap, report, with
             )
     problem = HopperProblem(obs, {GAIN.id: surface}, rng, bootstrap)
     problem.z_table = z_table
-    amplitudes = rig.campaign.amplitudes
-    if amplitudes.status == "measured":
+    if measured:
         accuracy = dataset.get("tests.hopper.amplitude_accuracy", None)
         problem.gain_sd = float(accuracy) if accuracy is not None else DEFAULT_AMPLITUDE_ACCURACY
         problem.notes = (
