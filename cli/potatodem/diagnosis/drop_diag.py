@@ -19,6 +19,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -237,6 +238,11 @@ class Problem:
             hi.append(b)
         return np.array(lo), np.array(hi)
 
+    def start_values(self, name: str) -> tuple[float, ...]:
+        """Where the fit starts an extra parameter: its "off" value (a test whose model can
+        have a local minimum there starts from more values)."""
+        return (self.extra_range(name)[2],)
+
     def fit(self, effects, data=None, rows=None, fixed: dict | None = None) -> Fit:
         """Weighted least squares of ``effects`` (on top of the baseline)."""
         effects = tuple(effects)
@@ -257,12 +263,12 @@ class Problem:
             return self._residuals(effects, full(xf), data, rows)[0]
 
         starts = []
+        extra_starts = [self.start_values(names[i]) for i in free if names[i] != "theta"]
         for theta in np.linspace(grid.bounds[0], grid.bounds[1], 4)[1:-1]:
-            x0 = []
-            for i in free:
-                n = names[i]
-                x0.append(theta if n == "theta" else self.extra_range(n)[2])
-            starts.append(np.clip(np.array(x0), lo[free] + 1e-9, hi[free] - 1e-9))
+            for combo in itertools.product(*extra_starts):
+                values = iter(combo)
+                x0 = [theta if names[i] == "theta" else next(values) for i in free]
+                starts.append(np.clip(np.array(x0), lo[free] + 1e-9, hi[free] - 1e-9))
         best = None
         for x0 in starts:
             if not free:

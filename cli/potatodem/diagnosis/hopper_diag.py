@@ -69,8 +69,9 @@ LAG_SCALE_DEG = 30.0  # the surface's lag variable is lag / 30 deg
 # a measured amplitude table's scale is known to this relative sd unless the dataset says
 # (tests.hopper.amplitude_accuracy): an accelerometer's calibration (assumed)
 DEFAULT_AMPLITUDE_ACCURACY = 0.05
-# every design run's vibration limit: one value whatever the recordings (so that every
-# dataset of a bowl shares the design's runs); a run stops once the load is out
+# every design run's vibration limit: one value for most recordings (so that every dataset
+# of a bowl shares the design's runs), doubled as often as needed for three times the
+# longest recorded discharge; a run stops once the load is out
 TIME_LIMIT_S = 180.0
 GRID_SEED = 0  # replicate seeds of the design start here; synthetic trials use others
 CONFIRM_SEED = 500
@@ -92,7 +93,12 @@ GAIN = HopperModel()
 class FlowSurface:
     """ln time of each component as a quadratic in u = ln(z0 / z_ref) and d = lag / 30°,
     fitted to replicate LIGGGHTS runs; ``gain_bounds`` keep the baseline's z0 inside the
-    design at every recorded voltage."""
+    design at every recorded voltage.
+
+    The runs scatter (a run's own luck), so the coefficients carry a statistical error:
+    ``coef_cov``, the joint covariance of every component's coefficients (the components
+    of one run are correlated), which the diagnosis propagates (the coefficients enter
+    each fit as nuisance parameters held by it)."""
 
     model: HopperModel
     z_ref_m: float
@@ -110,21 +116,37 @@ class FlowSurface:
         )
         self.lag_range = (float(lag.min()), float(lag.max()))
         self.has_lag = self.lag_range[1] > self.lag_range[0]
-        for comp, col in COMPONENT_COLUMNS.items():
-            ok = [r for r in self.runs if r.get(col) is not None]
-            if len(ok) < 4:
-                continue
-            u = np.log(np.array([r["z0_m"] for r in ok]) / self.z_ref_m)
-            d = np.array([r["lag_deg"] for r in ok]) / LAG_SCALE_DEG
-            x = self._design(u, d)
-            y = np.log(np.array([r[col] for r in ok], float))
-            beta, *_ = np.linalg.lstsq(x, y, rcond=None)
-            resid = y - x @ beta
-            dof = max(1, len(y) - x.shape[1])
-            self.coef[comp] = beta
-            self.scatter[comp] = float(np.sqrt(resid @ resid / dof))
+        # the runs that gave both times (a stalled run gives neither: it is left out)
+        ok = [r for r in self.runs if all(r.get(c) is not None for c in COMPONENT_COLUMNS.values())]
+        self.components: tuple[str, ...] = ()
+        if len(ok) < 8:
+            return
+        u = np.log(np.array([r["z0_m"] for r in ok]) / self.z_ref_m)
+        d = np.array([r["lag_deg"] for r in ok]) / LAG_SCALE_DEG
+        x = self._design(u, d)
+        y = np.column_stack(
+            [np.log(np.array([r[c] for r in ok], float)) for c in COMPONENT_COLUMNS.values()]
+        )
+        beta, *_ = np.linalg.lstsq(x, y, rcond=None)
+        resid = y - x @ beta
+        dof = max(1, len(ok) - x.shape[1])
+        cov_y = resid.T @ resid / dof  # the components' covariance of one run
+        xtx_inv = np.linalg.inv(x.T @ x)
+        self.components = tuple(COMPONENT_COLUMNS)
+        for i, comp in enumerate(self.components):
+            self.coef[comp] = beta[:, i]
+            self.scatter[comp] = float(np.sqrt(cov_y[i, i]))
+        self.coef_cov = np.kron(cov_y, xtx_inv)  # ordered component by component
+        self.n_fitted = len(ok)
         self.heights_m = np.array([])
         self.theta = np.array(self.gain_bounds)
+
+    @property
+    def n_coef(self) -> int:
+        return 6 if self.has_lag else 3
+
+    def coef_names(self, components) -> tuple[str, ...]:
+        return tuple(f"surface_{c}_{k}" for c in components for k in range(self.n_coef))
 
     def _design(self, u, d):
         cols = [np.ones_like(u), u, u * u]
@@ -136,11 +158,14 @@ class FlowSurface:
     def bounds(self) -> tuple[float, float]:
         return self.gain_bounds
 
-    def at(self, comp: str, z0_m, lag_deg=0.0) -> np.ndarray:
+    def at(self, comp: str, z0_m, lag_deg=0.0, coef=None) -> np.ndarray:
+        """ln time at ``z0_m`` and ``lag_deg`` (held at the design's edges), with the
+        fitted coefficients or ``coef``."""
         z0 = np.asarray(z0_m, float)
         u = np.clip(np.log(np.maximum(z0, 1e-9) / self.z_ref_m), *self.u_range)
         d = np.clip(np.broadcast_to(np.asarray(lag_deg, float), u.shape), *self.lag_range)
-        return self._design(u, d / LAG_SCALE_DEG) @ self.coef[comp]
+        beta = self.coef[comp] if coef is None else np.asarray(coef, float)
+        return self._design(u, d / LAG_SCALE_DEG) @ beta
 
 
 class HopperRigDiag:
@@ -229,9 +254,12 @@ class HopperRigDiag:
 
 
 def time_limit(table) -> float:
-    """The runs' vibration limit: :data:`TIME_LIMIT_S`, or three times the longest recorded
-    discharge when that is longer (a slow bowl)."""
-    return float(max(TIME_LIMIT_S, 3.0 * float(table["discharge_s"].max())))
+    """The runs' vibration limit: :data:`TIME_LIMIT_S`, doubled until it is three times the
+    longest recorded discharge (a slow bowl)."""
+    limit, needed = TIME_LIMIT_S, 3.0 * float(table["discharge_s"].max())
+    while limit < needed:
+        limit *= 2.0
+    return float(limit)
 
 
 def load_hopper(dataset) -> DropObservations | None:
@@ -333,6 +361,8 @@ class HopperProblem(drop_diag.Problem):
 
     def _residuals(self, effects, x, data, rows):
         r, pred = super()._residuals(effects, x, data, rows)
+        _, names = self.structure(effects)
+        r = np.concatenate([r, self._coef_z(dict(zip(names, x, strict=True)), data)])
         if self.gain_sd is not None:
             r = np.append(r, self._gain_z(x, data))
         return r, pred
@@ -345,6 +375,10 @@ class HopperProblem(drop_diag.Problem):
 
     def simulate(self, fit) -> dict:
         out = super().simulate(fit)
+        names, _, chol, _ = self._coef_setup()
+        p = fit.params()
+        coef = np.array([p[n] for n in names])
+        out["_coef"] = coef + chol @ self.rng.standard_normal(len(names))
         if self.gain_sd is not None:
             out["_gain"] = math.log(float(fit.x[0])) + self.gain_sd * self.rng.standard_normal()
         return out
@@ -356,7 +390,34 @@ class HopperProblem(drop_diag.Problem):
             out[("the measured amplitude table", "its scale")] = (z * z, {"gain": z * z})
         return out
 
+    # the surface's coefficients: nuisance parameters (see _coef_z)
+    def _coef_setup(self):
+        if "coef" not in self._cache:
+            grid = self.grids[GAIN.id]
+            comps = self.obs.components
+            idx = [
+                list(grid.components).index(c) * grid.n_coef + k
+                for c in comps
+                for k in range(grid.n_coef)
+            ]
+            cov = grid.coef_cov[np.ix_(idx, idx)]
+            chol = np.linalg.cholesky(cov + 1e-12 * np.eye(len(idx)))
+            fitted = np.concatenate([grid.coef[c] for c in comps])
+            names = grid.coef_names(comps)
+            self._cache["coef"] = (names, fitted, chol, np.linalg.inv(chol))
+        return self._cache["coef"]
+
+    def _coef_z(self, p: dict, data) -> np.ndarray:
+        """The coefficients' departure from the design runs' fit, whitened by its
+        covariance (the runs are pseudo-observations, resampled in the bootstrap)."""
+        names, fitted, _, inv_chol = self._coef_setup()
+        observed = fitted if data is None or "_coef" not in data else data["_coef"]
+        return inv_chol @ (np.array([p[n] for n in names]) - observed)
+
     def extra_range(self, name: str) -> tuple[float, float, float]:
+        if name.startswith("surface_"):
+            names, fitted, _, _ = self._coef_setup()
+            return -np.inf, np.inf, float(fitted[names.index(name)])
         effect = next(e for e, p in self.extra.items() if p == name)
         par = next(p for p in get_effect(effect).parameters if p.name == name)
         low, high = float(par.low), float(par.high)
@@ -368,8 +429,15 @@ class HopperProblem(drop_diag.Problem):
     def describe_base(self, x) -> str:
         return GAIN.describe(x[0])
 
+    def start_values(self, name: str) -> tuple[float, ...]:
+        if name == "phase_lag_deg":  # the lag's effect is flat near 0: start across it too
+            low, high, _ = self.extra_range(name)
+            return tuple(float(v) for v in np.linspace(low, high, 4)[:-1])
+        return super().start_values(name)
+
     def structure(self, effects):
-        return self.grids[GAIN.id], ("theta", *(self.extra[e] for e in effects))
+        names = self._coef_setup()[0]
+        return self.grids[GAIN.id], ("theta", *names, *(self.extra[e] for e in effects))
 
     def amplitudes(self, p: dict, table, z_table) -> np.ndarray:
         volts = table["voltage_v"].to_numpy(float)
@@ -385,7 +453,11 @@ class HopperProblem(drop_diag.Problem):
         z_table = self.z_table if rows is None else self.z_table[rows]
         z0 = self.amplitudes(p, table, z_table)
         lag = float(p.get("phase_lag_deg", 0.0))
-        return {c: grid.at(c, z0, lag) for c in self.obs.components}
+        n = grid.n_coef
+        return {
+            c: grid.at(c, z0, lag, [p[f"surface_{c}_{k}"] for k in range(n)])
+            for c in self.obs.components
+        }
 
     def applicable(self) -> dict[str, str | None]:
         t = self.obs.table
@@ -494,7 +566,8 @@ def confirm(problem: HopperProblem, rig: HopperRigDiag, selection, report) -> di
         for c in problem.obs.components:
             vals = [t[COMPONENT_COLUMNS[c]] for t in pair if t[COMPONENT_COLUMNS[c]] is not None]
             row[f"{c}_direct"] = float(np.mean(np.log(vals))) if vals else None
-            row[f"{c}_surrogate"] = float(grid.at(c, z0[i], lag))
+            coef = [p[f"surface_{c}_{k}"] for k in range(grid.n_coef)]
+            row[f"{c}_surrogate"] = float(grid.at(c, z0[i], lag, coef))
         rows.append(row)
     diffs = [
         abs(r[f"{c}_direct"] - r[f"{c}_surrogate"])

@@ -213,9 +213,9 @@ CASES: dict[str, DropCase | InclineCase | GuideCase | HopperCase] = {
         HopperCase(
             "hopper-phase-lag",
             "excitation-phase-lag",
-            {"phase_lag_deg": 25.0},
+            {"phase_lag_deg": 30.0},
             amplitude_accuracy=0.03,
-            note="the torsion lags the lift by 25 deg (spring sets tuned apart); the "
+            note="the torsion lags the lift by 30 deg (spring sets tuned apart); the "
             "amplitudes are measured (3 % scale accuracy), yet a lower amplitude gain hides "
             "the lag in the discharge times",
         ),
