@@ -172,3 +172,23 @@ def test_a_bad_trial_row_names_its_line_and_column(tmp_path, row, column, needle
         hopper_diag.load_hopper(ds)
     text = str(info.value)
     assert column in text and needle in text
+
+
+def test_the_joint_check_names_each_accepted_effect_on_every_other_test():
+    from potatodem.diagnosis.diagnose import joint_check
+
+    per_test = {
+        "hopper": {
+            "accepted": ["session-drift"],
+            "candidates": [{"id": "session-drift", "delta_bic": 40.0}],
+        },
+        "guide": {
+            "accepted": [],
+            "candidates": [{"id": "session-drift", "delta_bic": -3.1}],
+        },
+        "drop": {"accepted": [], "candidates": [{"id": "frame-rate", "delta_bic": 1.0}]},
+    }
+    rows = {r["test"]: r for r in joint_check(per_test)}
+    assert set(rows) == {"guide", "drop"}
+    assert rows["guide"]["delta_bic"] == -3.1 and rows["guide"]["accepted"] is False
+    assert rows["drop"]["status"].startswith("not in this test's model")

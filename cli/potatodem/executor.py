@@ -234,7 +234,9 @@ class Executor:
                 threads_per_worker=1,  # one LIGGGHTS process per worker
                 processes=True,
                 dashboard_address=None,
-                silence_logs=logging.ERROR,
+                # a worker's heartbeat racing the scheduler's shutdown logs a traceback at
+                # ERROR; a failed run reaches the campaign through its future instead
+                silence_logs=logging.CRITICAL,
                 memory_limit=0,  # the memory is LIGGGHTS's, in a child process
             )
             client = Client(self._cluster)

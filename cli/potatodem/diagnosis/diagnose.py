@@ -158,48 +158,32 @@ def confirm(problem, rig, selection, report) -> dict | None:
     return {"model": model.id, "theta": theta, "runs": rows, "max_ratio_difference": worst}
 
 
-def joint_check(per_test: dict) -> dict:
-    """Across tests: every effect accepted on one test, on each other diagnosed test whose
-    model it enters. There it was refitted too (its candidate list): if it was not accepted
-    there and adding it cost BIC, the two tests disagree beyond the other's noise. An effect
-    that enters no other diagnosed test's model leaves the others unchanged."""
-    rows, notes = [], []
+def joint_check(per_test: dict) -> list[dict]:
+    """Across tests: every effect accepted on one test, against each other diagnosed test.
+    An effect that enters no other test's model leaves it unchanged. One that the other
+    test refits does so with that test's own parameter (a drift of restitution and a drift
+    of the hopper's amplitude are different quantities): the row gives its BIC change
+    there and whether it was accepted there too."""
+    rows = []
     for test, r in per_test.items():
         for effect in r["accepted"]:
             for other, o in per_test.items():
                 if other == test:
                     continue
                 cand = next((c for c in o["candidates"] if c["id"] == effect), None)
+                row = {"effect": effect, "accepted_on": test, "test": other}
                 if cand is None:
-                    rows.append(
+                    row["status"] = "not in this test's model: unchanged"
+                else:
+                    row.update(
                         {
-                            "effect": effect,
-                            "accepted_on": test,
-                            "test": other,
-                            "status": "not in this test's model: unchanged",
+                            "status": "refitted there with its own parameter",
+                            "delta_bic": cand["delta_bic"],
+                            "accepted": effect in o["accepted"],
                         }
                     )
-                    continue
-                worse = effect not in o["accepted"] and cand["delta_bic"] < -2.0
-                rows.append(
-                    {
-                        "effect": effect,
-                        "accepted_on": test,
-                        "test": other,
-                        "delta_bic": cand["delta_bic"],
-                        "accepted": effect in o["accepted"],
-                        "status": "worse beyond its noise" if worse else "consistent",
-                    }
-                )
-                if worse:
-                    notes.append(
-                        {
-                            "test": test,
-                            "text": f"Caution: {effect}, accepted here, fits the "
-                            f"{other} test worse (BIC up by {-cand['delta_bic']:.1f} there).",
-                        }
-                    )
-    return {"rows": rows, "notes": notes}
+                rows.append(row)
+    return rows
 
 
 def combined_verdict(verdicts) -> str:
@@ -397,8 +381,6 @@ def diagnose_dataset(
             }
             per_test["hopper"] = _test_result(problem, selection, confirmation, plot, extra)
     joint = joint_check(per_test)
-    for line in joint["notes"]:
-        per_test[line["test"]]["statement"] += " " + line["text"]
     verdict = combined_verdict([r["verdict"] for r in per_test.values()])
     text = " ".join(r["statement"] for r in per_test.values())
     accepted = [a for r in per_test.values() for a in r["accepted"]]
@@ -411,7 +393,7 @@ def diagnose_dataset(
         "views": [v for r in per_test.values() for v in r["views"]],
         "candidates": [c for r in per_test.values() for c in r["candidates"]],
         "tests": per_test,
-        "joint": joint["rows"],
+        "joint": joint,
         "gate": {
             "delta_bic_min": drop_diag.GATE_BIC,
             "heldout_improvement_min": drop_diag.GATE_HELDOUT,
