@@ -105,7 +105,7 @@ STAGES = (
         "Validation on the vibratory hopper",
         "potatodem validate hopper --dataset {name}",
     ),
-    Stage("diagnose", "diagnosis.json", "Diagnosis (drop test)", "potatodem diagnose {name}"),
+    Stage("diagnose", "diagnosis.json", "Diagnosis", "potatodem diagnose {name}"),
 )
 STAGE = {s.key: s for s in STAGES}
 SHORT = {  # stage names for narrow columns

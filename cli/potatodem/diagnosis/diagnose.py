@@ -321,6 +321,7 @@ def diagnose_dataset(
     out_dir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
     per_test: dict[str, dict] = {}
+    skipped: dict[str, str] = {}  # tests the dataset has no recordings to diagnose
     if "drop" in wanted:
         obs = load_drop(dataset)
         report(f"drop test: {obs.source}")
@@ -352,6 +353,8 @@ def diagnose_dataset(
                 f"{dataset.toml_path}: no tests.incline.trials: the incline diagnosis needs "
                 "per-trial onset angles"
             )
+        if problem is None:
+            skipped["incline"] = "no per-trial onset angles (tests.incline.trials)"
         if problem is not None:
             problem.notes = (incline_diag.FACE_NOTE[0].upper() + incline_diag.FACE_NOTE[1:] + ".",)
             selection = drop_diag.select(problem, report)
@@ -366,6 +369,8 @@ def diagnose_dataset(
                 f"{dataset.toml_path}: no tests.hopper.trials: the hopper diagnosis needs "
                 "per-test discharge times"
             )
+        if problem is None:
+            skipped["hopper"] = "no per-test discharge times (tests.hopper.trials)"
         if problem is not None:
             selection = drop_diag.select(problem, report)
             confirmation = hopper_diag.confirm(problem, rig, selection, report)
@@ -383,6 +388,8 @@ def diagnose_dataset(
     joint = joint_check(per_test)
     verdict = combined_verdict([r["verdict"] for r in per_test.values()])
     text = " ".join(r["statement"] for r in per_test.values())
+    if skipped:
+        text += " Not diagnosed: " + "; ".join(f"{t}, {why}" for t, why in skipped.items()) + "."
     accepted = [a for r in per_test.values() for a in r["accepted"]]
     result = {
         "verdict": verdict,
@@ -394,6 +401,7 @@ def diagnose_dataset(
         "candidates": [c for r in per_test.values() for c in r["candidates"]],
         "tests": per_test,
         "joint": joint,
+        "skipped": skipped,
         "gate": {
             "delta_bic_min": drop_diag.GATE_BIC,
             "heldout_improvement_min": drop_diag.GATE_HELDOUT,
