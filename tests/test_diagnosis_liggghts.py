@@ -89,19 +89,39 @@ def hopper_rig(rig):
     return hopper_diag.HopperRigDiag(rig.dataset, rig.preset, rig.store, workers=2)
 
 
-def test_concealed_amplitude_exponent_on_the_hopper_is_found_blind(hopper_rig, tmp_path):
-    """Discharges of 8 tubers at four voltages, the bowl's amplitude growing as V^1.6 while
-    the table says V^1; one amplitude gain still matches every voltage's mean discharge
-    time within its replicate sd."""
-    answer, result = _blind(hopper_rig, "hopper-amplitude-exponent", 0, tmp_path)
+def test_concealed_amplitude_drift_on_the_hopper_is_found_blind(hopper_rig, tmp_path):
+    """Discharges of 8 tubers at three voltages (a CI-sized protocol: 4 repeats instead of
+    the case's 7 voltages x 5), the bowl's amplitude sagging over the session while the
+    trials' voltages come in random order; one amplitude gain still matches every
+    voltage's mean discharge time within its replicate sd."""
+    from dataclasses import replace
+
+    case = replace(
+        synth.get_case("hopper-session-drift"),
+        voltages_v=(110.0, 140.0, 170.0),
+        trials_per_voltage=4,
+        minutes_per_trial=10.0,
+    )
+    dataset_dir, answer = synth.generate(case, hopper_rig, tmp_path / "case", 0)
+    result = diagnose_dataset(
+        load_dataset(dataset_dir),
+        hopper_rig.preset,
+        hopper_rig.store,
+        tmp_path / "out",
+        workers=2,
+        bootstrap=199,
+        seed=0,
+        tests=("hopper",),
+    )
     assert answer["concealment"]["concealed"]
     assert result["verdict"] == "measurement-issue"
-    assert result["accepted"][:1] == ["excitation-amplitude"], result["statement"]
+    assert result["accepted"][:1] == ["session-drift"], result["statement"]
     top = result["candidates"][0]
-    lo, hi = top["parameters"]["amplitude_exponent"]["interval_95"]
-    assert lo <= 1.6 <= hi and lo > 1.0
+    lo, hi = top["parameters"]["amplitude_drift"]["interval_95"]
+    assert lo <= -0.15 <= hi and hi < 0.0
     confirmation = result["tests"]["hopper"]["confirmation"]
-    assert len(confirmation["runs"]) == 4
+    assert len(confirmation["runs"]) == 3
     # two direct runs per voltage scatter about the surface; within 3 of their sd
     assert confirmation["max_log_difference"] < 3 * confirmation["pair_scatter"] + 0.05
     assert "excitation-phase-lag" in result["tests"]["hopper"]["not_testable"]
+    assert (tmp_path / "out" / "residuals-hopper.png").stat().st_size > 10_000

@@ -1,8 +1,8 @@
 """``potatodem diagnose`` and ``potatodem synth``.
 
-``diagnose DATASET`` locates where the drop recordings and the calibrated model disagree,
-tests the catalogue's candidate effects in LIGGGHTS refits, and writes ``diagnosis.json``,
-``diagnosis.txt`` and ``residuals.png``. ``synth CASE`` writes a synthetic dataset with one
+``diagnose DATASET`` locates where the recordings (drop, pendulum, tilting plane, hopper)
+and the calibrated model disagree, tests the catalogue's candidate effects in LIGGGHTS
+refits, and writes ``diagnosis.json``, ``diagnosis.txt`` and the residual plots. ``synth CASE`` writes a synthetic dataset with one
 concealed effect (answer key beside it). Registered by :mod:`potatodem.cli`.
 """
 
@@ -62,7 +62,7 @@ DIAGNOSIS_DIR = "diagnose"
 def diagnose_command(
     dataset, list_effects, preset, out, bootstrap, seed, tests, runs, workers, as_json, quiet
 ):
-    """Diagnose DATASET (a bundled name or a folder): where the drop recordings and the
+    """Diagnose DATASET (a bundled name or a folder): where its recordings and the
     calibrated model disagree, which omitted effect explains it, and the fit with it."""
     from potatodem.campaign import RunStore
     from potatodem.datasets import load_dataset

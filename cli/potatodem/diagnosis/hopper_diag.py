@@ -58,7 +58,7 @@ NOISE_COVARIATES = ("hours",)
 # the amplitude design: this far below the lowest and above the highest recorded z0
 Z0_MARGIN = (0.80, 1.25)
 Z0_LEVELS = 6
-BASE_SEEDS = 3  # replicate runs per amplitude at no lag
+BASE_SEEDS = 4  # replicate runs per amplitude at no lag
 # the lag candidate's extra runs (besides 0): a lagging torsion only (a leading one is not
 # refitted); at the smoke fidelity 20 deg slows the flow by a few per cent, 40 deg doubles
 # the times

@@ -115,8 +115,8 @@ class HopperCase:
     id: str
     effect: str | None
     truth: dict = field(default_factory=dict)
-    voltages_v: tuple[float, ...] = (110.0, 130.0, 150.0, 170.0)
-    trials_per_voltage: int = 5
+    voltages_v: tuple[float, ...] = (110.0, 120.0, 130.0, 140.0, 150.0, 160.0, 170.0)
+    trials_per_voltage: int = 5  # the study's protocol: 7 voltages, 5 repeats
     n_tubers: int = 8
     stopwatch_s: float = 0.2  # sd of reading a time
     minutes_per_trial: float = 4.0
@@ -206,8 +206,8 @@ CASES: dict[str, DropCase | InclineCase | GuideCase | HopperCase] = {
         HopperCase(
             "hopper-amplitude-exponent",
             "excitation-amplitude",
-            {"amplitude_exponent": 1.6},
-            note="the drive's amplitude grows as V^1.6, not in proportion to the voltage "
+            {"amplitude_exponent": 1.8},
+            note="the drive's amplitude grows as V^1.8, not in proportion to the voltage "
             "(the proportional table is right near the mid voltage only)",
         ),
         HopperCase(
@@ -222,9 +222,8 @@ CASES: dict[str, DropCase | InclineCase | GuideCase | HopperCase] = {
         HopperCase(
             "hopper-session-drift",
             "session-drift",
-            {"amplitude_drift": -0.2},
-            minutes_per_trial=6.0,
-            note="the amplitude sags by 0.2 per hour as the coil warms (a two-hour session)",
+            {"amplitude_drift": -0.15},
+            note="the amplitude sags by 0.15 per hour as the coil warms (a 140-minute session)",
         ),
         HopperCase("hopper-null", None, note="nothing hidden"),
         DropCase(
