@@ -2,8 +2,9 @@
 
 ``diagnose DATASET`` locates where the recordings (drop, pendulum, tilting plane, hopper)
 and the calibrated model disagree, tests the catalogue's candidate effects in LIGGGHTS
-refits, and writes ``diagnosis.json``, ``diagnosis.txt`` and the residual plots. ``synth CASE`` writes a synthetic dataset with one
-concealed effect (answer key beside it). Registered by :mod:`potatodem.cli`.
+refits, and writes ``diagnosis.json``, ``diagnosis.txt`` and the residual plots.
+``synth CASE`` writes a synthetic dataset with one concealed effect (answer key beside
+it). Registered by :mod:`potatodem.cli`.
 """
 
 from __future__ import annotations
