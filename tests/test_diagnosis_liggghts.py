@@ -90,17 +90,18 @@ def hopper_rig(rig):
 
 
 def test_concealed_amplitude_drift_on_the_hopper_is_found_blind(hopper_rig, tmp_path):
-    """Discharges of 8 tubers at three voltages (a CI-sized protocol: 4 repeats instead of
-    the case's 7 voltages x 5), the bowl's amplitude sagging over the session while the
-    trials' voltages come in random order; one amplitude gain still matches every
-    voltage's mean discharge time within its replicate sd."""
+    """Discharges of 8 tubers in random voltage order, the bowl's amplitude sagging over the
+    session; one amplitude gain still matches every voltage's mean discharge time within
+    its replicate sd. A CI-sized protocol: 3 voltages x 6 repeats over 144 min and a drift
+    of 0.2 per hour (the case: 7 x 5 over 140 min, 0.15 per hour)."""
     from dataclasses import replace
 
     case = replace(
         synth.get_case("hopper-session-drift"),
-        voltages_v=(110.0, 140.0, 170.0),
-        trials_per_voltage=4,
-        minutes_per_trial=10.0,
+        truth={"amplitude_drift": -0.2},
+        voltages_v=(120.0, 145.0, 170.0),
+        trials_per_voltage=6,
+        minutes_per_trial=8.0,
     )
     dataset_dir, answer = synth.generate(case, hopper_rig, tmp_path / "case", 0)
     result = diagnose_dataset(
@@ -118,7 +119,7 @@ def test_concealed_amplitude_drift_on_the_hopper_is_found_blind(hopper_rig, tmp_
     assert result["accepted"][:1] == ["session-drift"], result["statement"]
     top = result["candidates"][0]
     lo, hi = top["parameters"]["amplitude_drift"]["interval_95"]
-    assert lo <= -0.15 <= hi and hi < 0.0
+    assert lo <= -0.2 <= hi and hi < 0.0
     confirmation = result["tests"]["hopper"]["confirmation"]
     assert len(confirmation["runs"]) == 3
     # two direct runs per voltage scatter about the surface; within 3 of their sd
