@@ -385,6 +385,11 @@ class HopperProblem(drop_diag.Problem):
 
     def views(self, fit):
         out = super().views(fit)
+        # the gain fits the times' level; what the level view would keep is the offset
+        # between the half-load and the last tuber's time, the straggling of the last
+        # tuber (a heavy tail), which no excitation changes and the bootstrap's Gaussian
+        # noise does not reproduce. A measured table's level is the gain's own view below.
+        out.pop(("level", "mean"), None)
         if self.gain_sd is not None:
             z = float(fit.z["_gain"])
             out[("the measured amplitude table", "its scale")] = (z * z, {"gain": z * z})
@@ -567,7 +572,7 @@ def confirm(problem: HopperProblem, rig: HopperRigDiag, selection, report) -> di
             vals = [t[COMPONENT_COLUMNS[c]] for t in pair if t[COMPONENT_COLUMNS[c]] is not None]
             row[f"{c}_direct"] = float(np.mean(np.log(vals))) if vals else None
             coef = [p[f"surface_{c}_{k}"] for k in range(grid.n_coef)]
-            row[f"{c}_surrogate"] = float(grid.at(c, z0[i], lag, coef))
+            row[f"{c}_surrogate"] = float(grid.at(c, [z0[i]], lag, coef)[0])
         rows.append(row)
     diffs = [
         abs(r[f"{c}_direct"] - r[f"{c}_surrogate"])
