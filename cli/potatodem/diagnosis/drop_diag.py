@@ -442,9 +442,13 @@ class Problem:
         i = names.index(name)
         lo, hi = self.bounds(effects)
         best = fit.x[i]
+        # the profile is measured by one procedure, fits with the parameter fixed: its
+        # reference is the fixed fit at the best value (equal to the free fit, unless the
+        # free fit found another local optimum of the other parameters)
+        ref = self.fit(effects, fixed={name: best}).chi2
 
         def excess(v):
-            return self.fit(effects, fixed={name: v}).chi2 - fit.chi2 - CHI2_95
+            return self.fit(effects, fixed={name: v}).chi2 - ref - CHI2_95
 
         def edge(limit):
             if excess(limit) < 0:
