@@ -551,14 +551,21 @@ class Problem:
         effects = (*base.effects, effect)
         _, names = self.structure(effects)
 
-        def gain(m, sign):
+        def chi2(m, sign):
             x = list(base.x) + [off + sign * m]
             data = self.predict(effects, np.array(x))
-            return self.fit(base.effects, data=data).chi2 - GATE_BIC - math.log(base.n)
+            return self.fit(base.effects, data=data).chi2
+
+        # measured from the baseline's own chi-square on its noise-free predictions (not
+        # zero where the fit holds pseudo-observations, e.g. a measured amplitude table)
+        floor = chi2(0.0, 1)
+
+        def gain(m, sign):
+            return chi2(m, sign) - floor - GATE_BIC - math.log(base.n)
 
         found = []
         for sign, limit in ((1, high - off), (-1, off - low)):
-            if gain(limit, sign) < 0:
+            if limit <= 1e-9 or gain(limit, sign) < 0:
                 continue
             found.append(float(optimize.brentq(gain, 1e-9, limit, args=(sign,), xtol=1e-7)))
         return min(found) if found else None
