@@ -172,7 +172,10 @@ def joint_check(per_test: dict) -> list[dict]:
                     continue
                 cand = next((c for c in o["candidates"] if c["id"] == effect), None)
                 row = {"effect": effect, "accepted_on": test, "test": other}
-                if cand is None:
+                why = o.get("not_testable", {}).get(effect)
+                if cand is None and why:
+                    row["status"] = f"not testable there ({why}): unchanged"
+                elif cand is None:
                     row["status"] = "not in this test's model: unchanged"
                 else:
                     row.update(
