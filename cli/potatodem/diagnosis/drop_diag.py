@@ -571,6 +571,19 @@ class Problem:
         return min(found) if found else None
 
 
+class InterleavedHeldOut:
+    """Held out: every third trial in acquisition order, in turn (three pooled folds), for
+    a test without a condition to extrapolate to (a mixin before :class:`Problem`)."""
+
+    def split(self):
+        order = self.obs.table["order"].to_numpy()
+        held = (order % 3) == 0
+        return np.flatnonzero(~held), np.flatnonzero(held), ["every third trial, in turn"]
+
+    def folds(self):
+        return self.interleaved_folds()
+
+
 def select(problem: Problem, report=lambda line: None) -> dict:
     """Baseline, located mismatches, candidates through the gate, the accepted effects."""
     base = problem.fit(())

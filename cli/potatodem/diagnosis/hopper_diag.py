@@ -322,7 +322,7 @@ def load_hopper(dataset) -> DropObservations | None:
     )
 
 
-class HopperProblem(drop_diag.Problem):
+class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
     """The hopper's fitting problem: the log times per trial."""
 
     test = "hopper"
@@ -482,14 +482,6 @@ class HopperProblem(drop_diag.Problem):
             if t["hours"].nunique() >= 3
             else "needs each trial's time in the session (elapsed_min)",
         }
-
-    def split(self):
-        order = self.obs.table["order"].to_numpy()
-        held = (order % 3) == 0
-        return np.flatnonzero(~held), np.flatnonzero(held), ["every third trial, in turn"]
-
-    def folds(self):
-        return self.interleaved_folds()
 
     def heldout_error(self, data, pred, test, groups) -> float:
         err = np.exp(data["discharge"][test]) - np.exp(pred["discharge"])

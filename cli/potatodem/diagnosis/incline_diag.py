@@ -155,7 +155,7 @@ def successive_noise(table: pd.DataFrame) -> float:
     return max(float(np.sqrt(np.mean(np.square(diffs)) / 2.0)), 0.1 / math.sqrt(12.0))
 
 
-class InclineProblem(drop_diag.Problem):
+class InclineProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
     """The sliding test's fitting problem: one component, the onset angle."""
 
     test = "incline"
@@ -202,14 +202,6 @@ class InclineProblem(drop_diag.Problem):
             if faces.get("cut", 0) >= 3 and faces.get("skin", 0) >= 3
             else "needs at least three trials resting on each face (face: skin, cut)",
         }
-
-    def split(self):
-        order = self.obs.table["order"].to_numpy()
-        held = (order % 3) == 0
-        return np.flatnonzero(~held), np.flatnonzero(held), ["every third trial, in turn"]
-
-    def folds(self):
-        return self.interleaved_folds()
 
     default_group = "face"
 
