@@ -192,3 +192,35 @@ def test_the_joint_check_names_each_accepted_effect_on_every_other_test():
     assert set(rows) == {"guide", "drop"}
     assert rows["guide"]["delta_bic"] == -3.1 and rows["guide"]["accepted"] is False
     assert rows["drop"]["status"].startswith("not in this test's model")
+
+
+def test_a_candidate_only_the_held_out_check_refuses_is_named_with_how_to_tell():
+    """An effect that reconciles the recordings (BIC, interval) but is not confirmed by the
+    held-out trials is not accepted; the statement gives its value and the measurement
+    that would tell it apart."""
+    from potatodem.diagnosis import diagnose
+
+    problem = _problem({}, gain_sd=0.03)
+    base = problem.fit(())
+    lag = {
+        "id": "excitation-phase-lag",
+        "parameters": {"phase_lag_deg": {"value": 26.5, "interval_95": [21.7, 30.1]}},
+        "delta_bic": 13.7,
+        "reason": "held-out trials predicted 10% better (< 30%)",
+        "failed": ["heldout"],
+    }
+    selection = {
+        "baseline": base,
+        "mismatches": [{"view": "residuals vs the measured amplitude table", "p": 0.008}],
+        "candidates": [lag, {**lag, "id": "session-drift", "failed": ["bic", "heldout"]}],
+        "accepted": [],
+        "ties": [],
+        "smallest_detectable": {},
+        "not_testable": {},
+    }
+    text = diagnose.statement(selection, problem)
+    assert "held-out trials predicted 10% better" in text
+    assert "It would reconcile the recordings" in text and "26.5" in text
+    assert "Two accelerometers" in text
+    selection["candidates"] = selection["candidates"][::-1]  # the closest fails BIC too
+    assert "It would reconcile" not in diagnose.statement(selection, problem)

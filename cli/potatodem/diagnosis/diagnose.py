@@ -110,6 +110,14 @@ def statement(selection: dict, problem: drop_diag.Problem) -> str:
                 "No candidate passes the gate"
                 + (f"; the closest, {best['id']}: {best['reason']}." if best else ".")
             )
+            if best and best.get("failed") == ["heldout"]:
+                e = get_effect(best["id"])
+                params = "; ".join(_param_text(n, p) for n, p in best["parameters"].items())
+                lines.append(
+                    f"It would reconcile the recordings ({params}; BIC lower by "
+                    f"{best['delta_bic']:.1f}), but the held-out {problem.heldout_noun()} do "
+                    f"not confirm it, so it is not accepted. To tell: {e.separates_from}"
+                )
         else:
             lines.append("No evidence of missing physics.")
         det = [

@@ -525,6 +525,10 @@ class Problem:
         order = self.obs.table["order"].to_numpy()
         return [(np.flatnonzero(order % 3 != k), np.flatnonzero(order % 3 == k)) for k in range(3)]
 
+    def heldout_noun(self) -> str:
+        """What the held-out check predicts, as the gate's reason names it."""
+        return "heights"
+
     def heldout_phrase(self, before: dict, after: dict) -> str:
         _, _, held = self.split()
         heights = ", ".join(f"{h:g}" for h in held)
@@ -583,6 +587,9 @@ class InterleavedHeldOut:
     def folds(self):
         return self.interleaved_folds()
 
+    def heldout_noun(self) -> str:
+        return "trials"
+
 
 def select(problem: Problem, report=lambda line: None) -> dict:
     """Baseline, located mismatches, candidates through the gate, the accepted effects."""
@@ -630,16 +637,21 @@ def select(problem: Problem, report=lambda line: None) -> dict:
                     off = problem.extra_range(n)[2]
                     if lo_ci is not None and hi_ci is not None and lo_ci <= off <= hi_ci:
                         excludes_off = False
-            reasons = []
+            reasons, failed = [], []
             if delta < GATE_BIC:
+                failed.append("bic")
                 reasons.append(f"BIC fell by {delta:.1f} (< {GATE_BIC:g})")
             if improvement < GATE_HELDOUT:
+                failed.append("heldout")
                 reasons.append(
-                    f"held-out heights predicted {improvement:.0%} better (< {GATE_HELDOUT:.0%})"
+                    f"held-out {problem.heldout_noun()} predicted {improvement:.0%} better "
+                    f"(< {GATE_HELDOUT:.0%})"
                 )
             if not inside:
+                failed.append("interval")
                 reasons.append("its parameter's 95 % interval reaches the end of its range")
             if not excludes_off:
+                failed.append("off")
                 reasons.append("its parameter's 95 % interval includes 'off'")
             if not reasons:
                 after_views = problem.locate(f, keys=set(triggers)) if triggers else []
@@ -650,6 +662,7 @@ def select(problem: Problem, report=lambda line: None) -> dict:
                     and r["statistic"] > RESOLVED_FRACTION * triggers[tuple(r["key"])]
                 ]
                 if still:
+                    failed.append("views")
                     reasons.append(
                         "the views that triggered the search stay significant: "
                         + "; ".join(r["view"] for r in still)
@@ -665,6 +678,7 @@ def select(problem: Problem, report=lambda line: None) -> dict:
                     "heldout_after": after,
                     "heldout_improvement": improvement,
                     "passes": not reasons,
+                    "failed": failed,
                     "reason": "passes the gate" if not reasons else "; ".join(reasons),
                     "_fit": f,
                 }

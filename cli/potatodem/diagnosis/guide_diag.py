@@ -323,6 +323,9 @@ class GuideProblem(drop_diag.Problem):
             return super().folds()
         return self.interleaved_folds()
 
+    def heldout_noun(self) -> str:
+        return "heights" if self.obs.level == "summary" else "swings"
+
     def _groups(self, rows: np.ndarray, by: str) -> list[np.ndarray]:
         if by == "mass_ratio" and "mass_ratio" in self.obs.table.columns:
             r = self.obs.table["mass_ratio"].to_numpy(float)

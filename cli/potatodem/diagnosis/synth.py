@@ -120,6 +120,10 @@ class HopperCase:
     n_tubers: int = 8
     stopwatch_s: float = 0.2  # sd of reading a time
     minutes_per_trial: float = 4.0
+    # the repeats run as rounds, each round every voltage once in its own random order (a
+    # randomized complete block: a drift over the session stays out of the per-voltage
+    # means); False: all trials in one random order
+    rounds: bool = True
     limit_s: float = 180.0  # a run's vibration time limit
     # the amplitude table measured (an accelerometer, its scale known to this relative sd)
     # instead of the bundled placeholder; 0: the placeholder, its scale free
@@ -608,13 +612,19 @@ SYNTH_SEED = 1000  # the synthetic trials' LIGGGHTS seeds (the design's are belo
 
 def generate_hopper(case: HopperCase, rig, out_dir: Path, seed: int, report):
     """Discharge tests, each its own LIGGGHTS hopper run at the trial's true amplitude (and
-    lag), in random voltage order over the session; the times read with stopwatch noise."""
+    lag), in rounds over the voltages (each round in its own random order); the times read
+    with stopwatch noise."""
     from potatodem.diagnosis import hopper_diag
 
     rng = np.random.default_rng([seed, sum(map(ord, case.id))])
     volts = np.repeat(np.asarray(case.voltages_v, float), case.trials_per_voltage)
-    n = len(volts)
-    order = rng.permutation(n)
+    n, n_v, reps = len(volts), len(case.voltages_v), case.trials_per_voltage
+    if case.rounds:  # trial k * reps + r is voltage k's repeat r, run in round r
+        order = np.empty(n, int)
+        for r in range(reps):
+            order[np.arange(n_v) * reps + r] = r * n_v + rng.permutation(n_v)
+    else:
+        order = rng.permutation(n)
     plan = (
         pd.DataFrame(
             {
