@@ -117,14 +117,18 @@ def test_cli_diagnose_refuses_an_unknown_test_in_one_line(cli, tmp_path):
     assert "no test 'repose'" in lines[0]
 
 
-def test_cli_diagnose_hopper_without_trials_says_what_is_missing(cli, tmp_path):
+@pytest.mark.parametrize(
+    "test,needs",
+    [("hopper", "per-test discharge times"), ("incline", "per-trial onset angles")],
+)
+def test_cli_diagnose_a_test_without_trials_says_what_is_missing(cli, tmp_path, test, needs):
     result = CliRunner().invoke(
-        cli, ["diagnose", "dutch15", "--tests", "hopper", "--out", str(tmp_path)]
+        cli, ["diagnose", "dutch15", "--tests", test, "--out", str(tmp_path)]
     )
     assert result.exit_code == 2
     lines = result.output.strip().splitlines()
     assert len(lines) == 1
-    assert "no tests.hopper.trials" in lines[0]
+    assert f"no tests.{test}.trials: the {test} diagnosis needs {needs}" in lines[0]
 
 
 def test_cli_diagnose_without_arguments_is_a_usage_error(cli):

@@ -308,6 +308,24 @@ def _test_result(problem, selection, confirmation, plot: Path, extra: dict) -> d
     }
 
 
+# the recordings a test's diagnosis needs: (dataset key, what they are)
+NEEDS = {
+    "incline": ("tests.incline.trials", "per-trial onset angles"),
+    "hopper": ("tests.hopper.trials", "per-test discharge times"),
+}
+
+
+def _no_recordings(dataset, test: str, named) -> str:
+    """A test without the recordings its diagnosis needs: an error when the user named the
+    test, else the reason it is skipped."""
+    from potatodem.errors import PotatodemError
+
+    key, what = NEEDS[test]
+    if named:
+        raise PotatodemError(f"{dataset.toml_path}: no {key}: the {test} diagnosis needs {what}")
+    return f"no {what} ({key})"
+
+
 def diagnose_dataset(
     dataset,
     preset: Preset,
@@ -359,14 +377,9 @@ def diagnose_dataset(
         problem, _ = incline_diag.incline_problem(
             dataset, preset, store, workers, rng, bootstrap, report
         )
-        if problem is None and tests:
-            raise PotatodemError(
-                f"{dataset.toml_path}: no tests.incline.trials: the incline diagnosis needs "
-                "per-trial onset angles"
-            )
         if problem is None:
-            skipped["incline"] = "no per-trial onset angles (tests.incline.trials)"
-        if problem is not None:
+            skipped["incline"] = _no_recordings(dataset, "incline", tests)
+        else:
             problem.notes = (incline_diag.FACE_NOTE[0].upper() + incline_diag.FACE_NOTE[1:] + ".",)
             selection = drop_diag.select(problem, report)
             plot = residual_plot(problem, selection, out_dir / "residuals-incline.png")
@@ -375,14 +388,9 @@ def diagnose_dataset(
         problem, rig = hopper_diag.hopper_problem(
             dataset, preset, store, workers, rng, bootstrap, report
         )
-        if problem is None and tests:
-            raise PotatodemError(
-                f"{dataset.toml_path}: no tests.hopper.trials: the hopper diagnosis needs "
-                "per-test discharge times"
-            )
         if problem is None:
-            skipped["hopper"] = "no per-test discharge times (tests.hopper.trials)"
-        if problem is not None:
+            skipped["hopper"] = _no_recordings(dataset, "hopper", tests)
+        else:
             selection = drop_diag.select(problem, report)
             confirmation = hopper_diag.confirm(problem, rig, selection, report)
             plot = residual_plot(problem, selection, out_dir / "residuals-hopper.png")
