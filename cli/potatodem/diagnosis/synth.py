@@ -687,7 +687,8 @@ def generate_hopper(case: HopperCase, rig, out_dir: Path, seed: int, report):
     write_text_atomic(out / "dataset.toml", toml)
     # concealment: one amplitude gain fitted to the mean discharge time per voltage (the
     # conventional validation, the table taken as right up to its scale) must match every
-    # mean within the replicate sd
+    # mean within the campaign's replicate sd (pooled relative scatter times each mean, as
+    # for the drop: a 5-test sample sd alone scatters by a factor of two)
     obs = hopper_diag.load_hopper(_reload(out))
     surface = rig.surface(obs, with_lag=False)
     stats_v = plan.groupby("voltage_v")["discharge_s"].agg(["mean", "std", "count"])
@@ -698,7 +699,10 @@ def generate_hopper(case: HopperCase, rig, out_dir: Path, seed: int, report):
     def times(g):
         return np.exp(surface.at("discharge", g * z_tab))
 
-    sd, mean = stats_v["std"].to_numpy(), stats_v["mean"].to_numpy()
+    mean = stats_v["mean"].to_numpy()
+    dof = (stats_v["count"] - 1).to_numpy(float)
+    relative = np.sqrt(np.sum(dof * (stats_v["std"].to_numpy() / mean) ** 2) / dof.sum())
+    sd = relative * mean
     cost = [np.sum(((times(g) - mean) / (sd / np.sqrt(stats_v["count"]))) ** 2) for g in gains]
     best = float(gains[int(np.argmin(cost))])
     off_sd = np.abs(times(best) - mean) / sd
