@@ -135,16 +135,23 @@ def test_the_measured_table_holds_the_gain():
     assert held.chi2 > free.chi2 + 10
 
 
-def _write_trials(tmp_path, rows):
+def _write_trials(tmp_path, rows, counts=None):
     header = "trial_id,order,elapsed_min,voltage_v,n_tubers,discharge_s,half_s\n"
     (tmp_path / "trials.csv").write_text(header + "".join(r + "\n" for r in rows))
+    files = {"tests.hopper.trials": "trials.csv"}
+    if counts is not None:
+        (tmp_path / "counts.csv").write_text(
+            "# cumulative count of tubers out\ntrial_id,time_s,count\n"
+            + "".join(r + "\n" for r in counts)
+        )
+        files["tests.hopper.counts"] = "counts.csv"
 
     class Dataset:
         root = tmp_path
         toml_path = tmp_path / "dataset.toml"
 
         def get(self, key, default=None):
-            return "trials.csv" if key == "tests.hopper.trials" else default
+            return files.get(key, default)
 
     return Dataset()
 
@@ -224,3 +231,56 @@ def test_a_candidate_only_the_held_out_check_refuses_is_named_with_how_to_tell()
     assert "Two accelerometers" in text
     selection["candidates"] = selection["candidates"][::-1]  # the closest fails BIC too
     assert "It would reconcile" not in diagnose.statement(selection, problem)
+
+
+def _counts(i, half):
+    """Trial H{i}'s count: one tuber out every second from 3 s, the fourth (half of 8) at
+    ``half`` seconds, the last before the stopwatch's discharge time."""
+    times = [3.0, 4.0, 5.0, half, half + 1.0, half + 2.0, half + 3.0, half + 3.5]
+    return [f"H{i},0,0"] + [f"H{i},{t:g},{k + 1}" for k, t in enumerate(times)]
+
+
+NO_HALF = [",".join(r.split(",")[:-1]) + "," for r in GOOD]  # half_s left empty
+
+
+def test_counts_give_the_half_load_time_by_the_runs_rule(tmp_path):
+    counts = [line for i in range(1, 9) for line in _counts(i, 10.0 + i / 10)]
+    obs = hopper_diag.load_hopper(_write_trials(tmp_path, NO_HALF, counts))
+    assert obs.components == ("half", "discharge")
+    assert obs.table["half_s"].to_numpy() == pytest.approx([10.0 + i / 10 for i in range(1, 9)])
+    # a run's crossings go through the same rule
+    outcome = type("O", (), {"result": {"observables": {
+        "crossing_times_s": [5.0, 3.0, 4.0, 10.1, 11.1, 12.1, 13.1, 13.6],
+        "discharge_time_s": 13.6,
+    }}})()  # fmt: skip
+    assert hopper_diag.HopperRigDiag.times(outcome, 8)["half_s"] == pytest.approx(10.1)
+    assert hopper_diag.half_load_time([1.0, 2.0], [1, 3], 8) is None
+
+
+@pytest.mark.parametrize(
+    "edit,column,needle",
+    [
+        (lambda c: c[:3] + ["H1,2.5,2"] + c[3:], "time_s", "in order"),
+        (lambda c: c[:3] + ["H1,4.5,1"] + c[3:], "count", "never falling"),
+        (lambda c: c + ["H99,1,1"], "trial_id", "not in the trials table"),
+        (lambda c: [r for r in c if not r.startswith("H1,")] + ["H1,0,0", "H1,9,3"], "count",
+         "never reaches half"),
+        (lambda c: [r for r in c if not r.startswith("H8,")], None, "no counts for trial 'H8'"),
+        (lambda c: [r for r in c if not r.startswith("H2,")] + _counts(2, 30.0), "time_s",
+         "discharge time"),
+    ],
+)  # fmt: skip
+def test_a_bad_count_row_names_its_line_and_column(tmp_path, edit, column, needle):
+    counts = edit([line for i in range(1, 9) for line in _counts(i, 10.0 + i / 10)])
+    with pytest.raises(DatasetError) as info:
+        hopper_diag.load_hopper(_write_trials(tmp_path, NO_HALF, counts))
+    text = str(info.value)
+    assert "counts.csv" in text and needle in text
+    if column:
+        assert f"column '{column}'" in text and "line " in text
+
+
+def test_half_times_given_twice_is_refused(tmp_path):
+    counts = [line for i in range(1, 9) for line in _counts(i, 10.0 + i / 10)]
+    with pytest.raises(DatasetError, match="give one of the two"):
+        hopper_diag.load_hopper(_write_trials(tmp_path, GOOD, counts))

@@ -3,9 +3,12 @@
 Recordings: ``tests.hopper.trials`` — one row per discharge test: ``trial_id``, ``order``,
 ``elapsed_min``, ``voltage_v``, ``n_tubers`` (loaded), ``discharge_s`` (the stopwatch: the
 last tuber out) and, optionally, ``half_s`` (the time half the load had left, read off the
-cumulative count). Components: the logarithms of the times (a replicate's scatter is about
-proportional to the time). The noise is each voltage's replicate scatter, pooled through a
-power law in the voltage, with a drift over the session taken out first.
+cumulative count) or, instead, ``tests.hopper.counts`` (``trial_id, time_s, count``: each
+trial's cumulative count of tubers out), from which :func:`half_load_time` takes the
+half-load time by the rule it applies to a run's crossings. Components: the logarithms of
+the times (a replicate's scatter is about proportional to the time). The noise is each
+voltage's replicate scatter, pooled through a power law in the voltage, with a drift over
+the session taken out first.
 
 Model: the hopper deck of the validation (the dataset's bowl, mix and springs at the
 preset's fidelity) loaded with the recorded number of tubers and run in LIGGGHTS over a
@@ -31,6 +34,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import pandas as pd
 
 from potatodem.campaign import RunStore, execute
 from potatodem.datasets import read_recording
@@ -208,12 +212,12 @@ class HopperRigDiag:
 
     @staticmethod
     def times(outcome, n_tubers: int) -> dict:
-        """The two observables of a run: half the load out, the last out (None: not
-        reached within the run's limit)."""
+        """The two observables of a run: half the load out (from its cumulative count, as
+        a recorded count: :func:`half_load_time`), the last out (None: not reached within
+        the run's limit)."""
         obs = outcome.result["observables"]
-        crossings = obs.get("crossing_times_s") or []
-        k = int(math.ceil(n_tubers / 2.0))
-        half = float(crossings[k - 1]) if len(crossings) >= k else None
+        crossings = np.sort(np.asarray(obs.get("crossing_times_s") or [], float))
+        half = half_load_time(crossings, np.arange(1, crossings.size + 1), n_tubers)
         return {"half_s": half, "discharge_s": obs.get("discharge_time_s")}
 
     def design(self, z_lo, z_hi, with_lag: bool) -> list[tuple[float, float, int]]:
@@ -262,6 +266,82 @@ def time_limit(table) -> float:
     return float(limit)
 
 
+def half_load_time(times_s, count, n_tubers: int) -> float | None:
+    """The first time the cumulative count of tubers out reaches half the load (the
+    ``ceil(n / 2)``-th tuber), or None when it never does: one rule for a recorded count
+    and a run's crossings."""
+    k = int(math.ceil(n_tubers / 2.0))
+    reached = np.flatnonzero(np.asarray(count, float) >= k)
+    return float(np.asarray(times_s, float)[reached[0]]) if reached.size else None
+
+
+COUNT_COLUMNS = ("trial_id", "time_s", "count")
+
+
+def load_counts(dataset, trials: pd.DataFrame) -> dict[str, float] | None:
+    """Each trial's half-load time from its cumulative count of tubers out
+    (``tests.hopper.counts``: ``trial_id, time_s, count``, rows in time order per trial,
+    on the trial's stopwatch clock), or None when the dataset has no counts."""
+    path = _resolve(dataset, "tests.hopper.counts")
+    if path is None:
+        return None
+    rec = read_recording(path, "hopper-counts")
+    _require(rec, COUNT_COLUMNS, "hopper counts")
+    table = rec.table
+    lines = np.asarray(rec.row_lines)
+    trial_ids = trials["trial_id"].astype(str).to_numpy()
+    loads = dict(zip(trial_ids, trials["n_tubers"].astype(int), strict=True))
+    stop = dict(zip(trial_ids, trials["discharge_s"].astype(float), strict=True))
+    ids = table["trial_id"].astype(str).to_numpy()
+    out: dict[str, float] = {}
+    for tid in dict.fromkeys(ids):
+        rows = np.flatnonzero(ids == tid)
+        if tid not in loads:
+            raise DatasetError(
+                path, f"trial {tid!r} is not in the trials table", lines[rows[0]], "trial_id"
+            )
+        t = table["time_s"].to_numpy(float)[rows]
+        c = table["count"].to_numpy(float)[rows]
+        for j in range(rows.size):
+            if not t[j] >= 0.0 or (j and t[j] < t[j - 1]):
+                raise DatasetError(
+                    path,
+                    f"time {t[j]:g} s: times must be >= 0 and in order within a trial",
+                    lines[rows[j]],
+                    "time_s",
+                )
+            if not 0 <= c[j] <= loads[tid] or c[j] != int(c[j]) or (j and c[j] < c[j - 1]):
+                raise DatasetError(
+                    path,
+                    f"count {c[j]:g}: a cumulative count of tubers out, 0 to {loads[tid]}, "
+                    "never falling",
+                    lines[rows[j]],
+                    "count",
+                )
+        half = half_load_time(t, c, loads[tid])
+        if half is None:
+            raise DatasetError(
+                path,
+                f"trial {tid!r}: the count never reaches half the load ({loads[tid]} tubers)",
+                lines[rows[-1]],
+                "count",
+            )
+        if not 0.0 < half <= stop[tid]:
+            at = rows[int(np.flatnonzero(c >= math.ceil(loads[tid] / 2.0))[0])]
+            raise DatasetError(
+                path,
+                f"trial {tid!r}: half the load out at {half:g} s, not in (0, its discharge "
+                f"time {stop[tid]:g} s]",
+                lines[at],
+                "time_s",
+            )
+        out[tid] = half
+    missing = [tid for tid in trial_ids if tid not in out]
+    if missing:
+        raise DatasetError(path, f"no counts for trial {missing[0]!r} (every trial needs one)")
+    return out
+
+
 def load_hopper(dataset) -> DropObservations | None:
     """Per-test discharge times (``tests.hopper.trials``), or None when there are none."""
     path = _resolve(dataset, "tests.hopper.trials")
@@ -277,6 +357,16 @@ def load_hopper(dataset) -> DropObservations | None:
         raise DatasetError(
             path, "every trial must load the same number of tubers", rec.row_lines[0], "n_tubers"
         )
+    halves = load_counts(dataset, table)
+    if halves is not None:
+        if "half_s" in table.columns and table["half_s"].notna().any():
+            raise DatasetError(
+                path,
+                "half_s is given and so is tests.hopper.counts: give one of the two",
+                rec.row_lines[int(np.flatnonzero(table["half_s"].notna())[0])],
+                "half_s",
+            )
+        table["half_s"] = table["trial_id"].astype(str).map(halves).to_numpy(float)
     has_half = "half_s" in table.columns and table["half_s"].notna().all()
     for i, row in enumerate(table.itertuples(index=False)):
         line = rec.row_lines[i]
