@@ -172,6 +172,19 @@ def test_the_dutch15_mix_has_the_specimens_tables_proportions(clumps_26, dutch15
     assert sum(mix.mass_fractions()) == pytest.approx(1.0)
 
 
+def test_an_extra_size_spread_widens_every_subtypes_size_classes(clumps_26, dutch15):
+    """The bulk sample's spread beyond the measured specimens' is added in quadrature: a
+    subtype's classes sit at 1 -+ sqrt(3/2) (cv^2 + s^2)^0.5, the proportions unchanged."""
+    base = mix_from_dataset(dutch15, QUICK)
+    wide = mix_from_dataset(dutch15, QUICK, extra_size_spread=0.2)
+    assert wide.proportions_by_subtype() == pytest.approx(base.proportions_by_subtype())
+    for name in base.proportions_by_subtype():
+        low = min(e.scale for e in base.entries if e.subtype == name)
+        cv = (1.0 - low) / math.sqrt(1.5)
+        wide_low = min(e.scale for e in wide.entries if e.subtype == name)
+        assert wide_low == pytest.approx(1.0 - math.sqrt(1.5) * math.hypot(cv, 0.2))
+
+
 # --------------------------------------------------------------------------- the picture
 
 

@@ -175,11 +175,16 @@ def build_mix(
     return ClumpMix(tuple(entries), density_kg_m3)
 
 
-def mix_from_dataset(dataset, preset: Preset, size_classes: int = 3) -> ClumpMix:
+def mix_from_dataset(
+    dataset, preset: Preset, size_classes: int = 3, extra_size_spread: float = 0.0
+) -> ClumpMix:
     """The dataset's mix: subtype proportions and sizes from its specimens table.
 
     Without a specimens table, the study's class split (``specimen_classes``) is spread
     evenly over each class's subtypes at the sizes of the dataset's ``[specimens.*]``.
+    ``extra_size_spread``: a relative sd of size added (in quadrature) to every subtype's
+    measured one, a bulk sample more varied than the measured specimens (the diagnosis
+    catalogue's ``size_spread``).
     """
     from potatodem.intrinsic import measure_intrinsic
     from potatodem.workflows.common import specimen_size
@@ -202,5 +207,7 @@ def mix_from_dataset(dataset, preset: Preset, size_classes: int = 3) -> ClumpMix
             for name in names:
                 proportions[name] = float(row["count"]) / len(names)
         size_cv = {}
+    if extra_size_spread:
+        size_cv = {n: math.hypot(size_cv.get(n, 0.0), extra_size_spread) for n in proportions}
     sizes = {name: specimen_size(dataset, name)[0] for name in proportions}
     return build_mix(proportions, sizes, size_cv, preset, density, size_classes)

@@ -1,0 +1,132 @@
+"""How much the hopper's two diagnosed times move under physics the hopper diagnosis does
+not refit: a cut-face friction against steel above the skin's (the incline's
+``cut-face-contact``) and a bulk sample's size spread beyond the measured specimens'
+(``specimen-mass-size``'s ``size_spread``), against the design's own run-to-run scatter
+and the amplitude gain that would absorb the shift.
+
+Every variant runs the hopper diagnosis's amplitude design (its six amplitudes over the
+placeholder table's 110-170 V, four seeds, the same limit and load) at ``--preset``
+(default ``smoke``, the fidelity of the hopper benchmark cases); the baseline's runs are
+the diagnosis's own, so a store used by ``potatodem diagnose`` is reused. Prints, per
+variant, the mean shift of ln half-load time and ln discharge time over the design with
+its standard error (runs of different variants are independent replicates), and the gain
+on the amplitude that would move the baseline's half-load time as much (the surface's
+slope d ln t / d ln z0).
+
+    python benchmarks/hopper_sensitivity.py
+    python benchmarks/hopper_sensitivity.py --friction-ratios 1.25 --size-spreads 0.15 0.3
+
+Measured on the 2-core VM, smoke, 8 tubers, 24 runs per variant (seeds 0-3), LIGGGHTS
+3.8.0 (ln-time shifts, +- one standard error; the gain that would hide the half-load
+shift in brackets):
+
+    variant                          d ln half        d ln discharge
+    flesh-steel friction x 1.25      -0.04 +- 0.04    +0.03 +- 0.08
+    (the rows for the size spread are in the closing note of the change that added this)
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "cli"))
+
+from potatodem.campaign import RunStore  # noqa: E402
+from potatodem.datasets import load_dataset  # noqa: E402
+from potatodem.diagnosis import hopper_diag  # noqa: E402
+from potatodem.presets import get_preset  # noqa: E402
+from potatodem.shapes.mix import mix_from_dataset  # noqa: E402
+
+VOLTS = (110.0, 170.0)  # the study's range: the design spans it with the diagnosis's margin
+N_TUBERS = 8
+
+
+def design_times(rig, label: str) -> np.ndarray:
+    """(half, discharge) ln times of the diagnosis's amplitude design at no lag."""
+    z_tab = rig.table_z0_m(np.array(VOLTS))
+    lo, hi = hopper_diag.Z0_MARGIN[0] * z_tab.min(), hopper_diag.Z0_MARGIN[1] * z_tab.max()
+    points = rig.design(lo, hi, with_lag=False)
+    specs = [
+        rig.spec(z, lag, s, N_TUBERS, hopper_diag.TIME_LIMIT_S, label=f"{label} z0 {z * 1e3:.4f}")
+        for z, lag, s in points
+    ]
+    rows = []
+    for (z, _, _), o in zip(points, rig.run(specs), strict=True):
+        t = rig.times(o, N_TUBERS)
+        if t["half_s"] is None or t["discharge_s"] is None:
+            continue  # a stalled run: left out, as the surface does
+        rows.append((np.log(z), np.log(t["half_s"]), np.log(t["discharge_s"])))
+    return np.array(rows)
+
+
+def shift(base: np.ndarray, other: np.ndarray) -> list[tuple[float, float]]:
+    """Mean shift per component over the design, paired by amplitude level (the mean
+    over seeds at each level, then over levels), with its standard error."""
+    out = []
+    levels = np.unique(base[:, 0])
+    for c in (1, 2):
+        d, var = [], []
+        for u in levels:
+            a, b = base[base[:, 0] == u, c], other[np.isclose(other[:, 0], u), c]
+            if len(a) < 2 or len(b) < 2:
+                continue
+            d.append(b.mean() - a.mean())
+            var.append(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b))
+        out.append((float(np.mean(d)), float(np.sqrt(np.sum(var)) / len(d))))
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--dataset", default="dutch15")
+    ap.add_argument("--preset", default="smoke")
+    ap.add_argument("--friction-ratios", nargs="*", type=float, default=[1.25])
+    ap.add_argument("--size-spreads", nargs="*", type=float, default=[0.15, 0.3])
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--runs", type=Path, default=ROOT / "potatodem-results" / "runs")
+    args = ap.parse_args(argv)
+
+    dataset = load_dataset(args.dataset)
+    preset = get_preset(args.preset)
+    rig = hopper_diag.HopperRigDiag(dataset, preset, RunStore(args.runs), args.workers)
+    started = time.perf_counter()
+    base = design_times(rig, "hopper diagnosis")
+    # the half-load time's slope against ln z0 (a straight line over the design)
+    slope = float(np.polyfit(base[:, 0], base[:, 1], 1)[0])
+    card, mix = rig.card, rig.campaign.mix
+    variants = []
+    mu = card.pair("friction", "potato", "steel")
+    for r in args.friction_ratios:
+        rig.card = card.with_pair("friction", "flesh", "steel", mu * r)
+        variants.append((f"flesh-steel friction x {r:g}", design_times(rig, f"cut-face {r:g}")))
+    rig.card = card
+    hopper_preset = replace(preset, clump_spheres=preset.hopper_clump_spheres)
+    for s in args.size_spreads:
+        rig.campaign.mix = mix_from_dataset(dataset, hopper_preset, extra_size_spread=s)
+        rig.bounding = rig.campaign.mix.max_bounding_radius_m()
+        variants.append((f"size spread + {s:g}", design_times(rig, f"spread {s:g}")))
+    rig.campaign.mix, rig.bounding = mix, mix.max_bounding_radius_m()
+
+    print(
+        f"\nhopper sensitivity, {args.dataset} at {preset.name}, {N_TUBERS} tubers, "
+        f"{len(base)} baseline runs; d ln half / d ln z0 = {slope:.2f}; "
+        f"{time.perf_counter() - started:.0f} s wall"
+    )
+    print(f"{'variant':<32} {'d ln half':>16} {'d ln discharge':>16} {'gain hiding it':>15}")
+    for name, times in variants:
+        (dh, eh), (dd, ed) = shift(base, times)
+        print(
+            f"{name:<32} {dh:+8.3f} +- {eh:.3f} {dd:+8.3f} +- {ed:.3f} {np.exp(dh / slope):>15.3f}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
