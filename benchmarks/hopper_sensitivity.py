@@ -16,13 +16,18 @@ slope d ln t / d ln z0).
     python benchmarks/hopper_sensitivity.py
     python benchmarks/hopper_sensitivity.py --friction-ratios 1.25 --size-spreads 0.15 0.3
 
-Measured on the 2-core VM, smoke, 8 tubers, 24 runs per variant (seeds 0-3), LIGGGHTS
-3.8.0 (ln-time shifts, +- one standard error; the gain that would hide the half-load
-shift in brackets):
+Measured on the 2-core VM, smoke, 8 tubers, 24 runs per variant (the design's 6
+amplitudes x seeds 0-3), LIGGGHTS 3.8.0, 622 s wall for the 48 new runs on one worker
+beside another benchmark; d ln half / d ln z0 = -1.19 over the design:
 
-    variant                          d ln half        d ln discharge
-    flesh-steel friction x 1.25      -0.04 +- 0.04    +0.03 +- 0.08
-    (the rows for the size spread are in the closing note of the change that added this)
+    variant                          d ln half          d ln discharge     gain hiding it
+    flesh-steel friction x 1.25      -0.041 +- 0.031    +0.033 +- 0.078    1.035
+    size spread + 0.15               +0.011 +- 0.026    -0.015 +- 0.067    0.991
+    size spread + 0.3                -0.063 +- 0.038    +0.006 +- 0.101    1.054
+
+Every shift is within two standard errors of none, and an amplitude gain within 5.5 %
+of 1 would hide the largest: at this fidelity and load the hopper's times cannot show
+either effect (nor test an incline's cut-face friction against the hopper).
 """
 
 from __future__ import annotations
