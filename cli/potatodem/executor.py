@@ -234,6 +234,9 @@ class Executor:
                 threads_per_worker=1,  # one LIGGGHTS process per worker
                 processes=True,
                 dashboard_address=None,
+                # the scheduler's own HTTP endpoint on a free port: a second campaign on the
+                # machine would otherwise warn that 8787 is taken
+                scheduler_kwargs={"dashboard_address": ":0"},
                 # a worker's heartbeat racing the scheduler's shutdown logs a traceback at
                 # ERROR; a failed run reaches the campaign through its future instead
                 silence_logs=logging.CRITICAL,
