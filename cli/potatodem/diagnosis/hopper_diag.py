@@ -165,11 +165,16 @@ class FlowSurface:
     def at(self, comp: str, z0_m, lag_deg=0.0, coef=None) -> np.ndarray:
         """ln time at ``z0_m`` and ``lag_deg`` (held at the design's edges), with the
         fitted coefficients or ``coef``."""
+        beta = self.coef[comp] if coef is None else np.asarray(coef, float)
+        return self.design_at(z0_m, lag_deg) @ beta
+
+    def design_at(self, z0_m, lag_deg=0.0) -> np.ndarray:
+        """The surface's design matrix at ``z0_m`` and ``lag_deg`` (held at the design's
+        edges): ln times are this times a component's coefficients."""
         z0 = np.asarray(z0_m, float)
         u = np.clip(np.log(np.maximum(z0, 1e-9) / self.z_ref_m), *self.u_range)
         d = np.clip(np.broadcast_to(np.asarray(lag_deg, float), u.shape), *self.lag_range)
-        beta = self.coef[comp] if coef is None else np.asarray(coef, float)
-        return self._design(u, d / LAG_SCALE_DEG) @ beta
+        return self._design(u, d / LAG_SCALE_DEG)
 
 
 class HopperRigDiag:
@@ -535,22 +540,41 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
         return self.grids[GAIN.id], ("theta", *names, *(self.extra[e] for e in effects))
 
     def amplitudes(self, p: dict, table, z_table) -> np.ndarray:
-        volts = table["voltage_v"].to_numpy(float)
+        """Each trial's vertical amplitude under the parameters ``p`` (``table``: its
+        voltage and hours, ``z_table``: its table amplitude)."""
         v_ref = float(np.exp(np.log(self.obs.table["voltage_v"].to_numpy(float)).mean()))
         hours = table["hours"].to_numpy(float) - float(self.obs.table["hours"].mean())
-        z = p["theta"] * z_table * (volts / v_ref) ** (p.get("amplitude_exponent", 1.0) - 1.0)
+        return self._amplitudes(p, table["voltage_v"].to_numpy(float) / v_ref, hours, z_table)
+
+    @staticmethod
+    def _amplitudes(p: dict, v_rel, hours, z_table) -> np.ndarray:
+        z = p["theta"] * z_table * v_rel ** (p.get("amplitude_exponent", 1.0) - 1.0)
         return z * np.maximum(1.0 + p.get("amplitude_drift", 0.0) * hours, 0.05)
+
+    def _trial_arrays(self, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(voltage / V_ref, hours from the session's mean, table amplitude) of the trials
+        ``rows`` (None: all), computed once per set of rows: the fits call this often."""
+        key = None if rows is None else np.asarray(rows).tobytes()
+        cache = self._cache.setdefault("trials", {})
+        if key not in cache:
+            table = self.obs.table
+            v_ref = float(np.exp(np.log(table["voltage_v"].to_numpy(float)).mean()))
+            v_rel = table["voltage_v"].to_numpy(float) / v_ref
+            hours = table["hours"].to_numpy(float) - float(table["hours"].mean())
+            z_table = np.asarray(self.z_table, float)
+            if rows is not None:
+                v_rel, hours, z_table = v_rel[rows], hours[rows], z_table[rows]
+            cache[key] = (v_rel, hours, z_table)
+        return cache[key]
 
     def predict(self, effects, x, rows=None) -> dict:
         grid, names = self.structure(effects)
         p = dict(zip(names, x, strict=True))
-        table = self.obs.table if rows is None else self.obs.table.iloc[rows]
-        z_table = self.z_table if rows is None else self.z_table[rows]
-        z0 = self.amplitudes(p, table, z_table)
-        lag = float(p.get("phase_lag_deg", 0.0))
+        z0 = self._amplitudes(p, *self._trial_arrays(rows))
+        x_design = grid.design_at(z0, float(p.get("phase_lag_deg", 0.0)))
         n = grid.n_coef
         return {
-            c: grid.at(c, z0, lag, [p[f"surface_{c}_{k}"] for k in range(n)])
+            c: x_design @ np.array([p[f"surface_{c}_{k}"] for k in range(n)])
             for c in self.obs.components
         }
 
