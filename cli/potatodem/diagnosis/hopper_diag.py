@@ -542,9 +542,15 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
     def amplitudes(self, p: dict, table, z_table) -> np.ndarray:
         """Each trial's vertical amplitude under the parameters ``p`` (``table``: its
         voltage and hours, ``z_table``: its table amplitude)."""
-        v_ref = float(np.exp(np.log(self.obs.table["voltage_v"].to_numpy(float)).mean()))
+        return self._amplitudes(p, *self._relative(table), z_table)
+
+    def _relative(self, table) -> tuple[np.ndarray, np.ndarray]:
+        """``table``'s voltages over the recordings' geometric mean voltage, and its hours
+        from the recordings' mean time in the session."""
+        volts = self.obs.table["voltage_v"].to_numpy(float)
+        v_ref = float(np.exp(np.log(volts).mean()))
         hours = table["hours"].to_numpy(float) - float(self.obs.table["hours"].mean())
-        return self._amplitudes(p, table["voltage_v"].to_numpy(float) / v_ref, hours, z_table)
+        return table["voltage_v"].to_numpy(float) / v_ref, hours
 
     @staticmethod
     def _amplitudes(p: dict, v_rel, hours, z_table) -> np.ndarray:
@@ -557,10 +563,7 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
         key = None if rows is None else np.asarray(rows).tobytes()
         cache = self._cache.setdefault("trials", {})
         if key not in cache:
-            table = self.obs.table
-            v_ref = float(np.exp(np.log(table["voltage_v"].to_numpy(float)).mean()))
-            v_rel = table["voltage_v"].to_numpy(float) / v_ref
-            hours = table["hours"].to_numpy(float) - float(table["hours"].mean())
+            v_rel, hours = self._relative(self.obs.table)
             z_table = np.asarray(self.z_table, float)
             if rows is not None:
                 v_rel, hours, z_table = v_rel[rows], hours[rows], z_table[rows]

@@ -346,6 +346,15 @@ def generate(case, rig, out_dir: Path, seed: int = 0, report=lambda line: None):
     return _finish(case, answer, dataset_dir, out_dir, "rebound")
 
 
+def pooled_sd(stats: pd.DataFrame) -> np.ndarray:
+    """The campaign's replicate sd per condition: the relative scatter pooled over the
+    conditions (``stats``: their ``mean``, ``std`` and ``count``) times each mean."""
+    dof = (stats["count"] - 1).to_numpy(float)
+    mean = stats["mean"].to_numpy(float)
+    relative = np.sqrt(np.sum(dof * (stats["std"].to_numpy(float) / mean) ** 2) / dof.sum())
+    return relative * mean
+
+
 def check_concealed(rig, observed) -> dict:
     """Fit one restitution to the mean rebound height per release height (the conventional
     calibration) and compare every mean with its sd."""
@@ -354,11 +363,8 @@ def check_concealed(rig, observed) -> dict:
     grid = rig.grid(drop_model.BASE, heights, observed.camera)
     means = table.groupby("height_m")["rebound_mm"].agg(["mean", "std", "count"])
     h = means.index.to_numpy(float)
-    # the campaign's replicate sd: pooled relative scatter times each mean (a 4-5 drop
-    # sample sd alone scatters by a factor of two)
-    dof = (means["count"] - 1).to_numpy(float)
-    relative = np.sqrt(np.sum(dof * (means["std"] / means["mean"]).to_numpy() ** 2) / dof.sum())
-    sd = relative * means["mean"].to_numpy()
+    # the campaign's replicate sd (a 4-5 drop sample sd alone scatters by a factor of two)
+    sd = pooled_sd(means)
     target = means["mean"].to_numpy() / (h * 1000.0)
     weight = np.sqrt(means["count"].to_numpy()) / (sd / (h * 1000.0))
     thetas = np.linspace(*grid.bounds, 400)
@@ -700,9 +706,7 @@ def generate_hopper(case: HopperCase, rig, out_dir: Path, seed: int, report):
         return np.exp(surface.at("discharge", g * z_tab))
 
     mean = stats_v["mean"].to_numpy()
-    dof = (stats_v["count"] - 1).to_numpy(float)
-    relative = np.sqrt(np.sum(dof * (stats_v["std"].to_numpy() / mean) ** 2) / dof.sum())
-    sd = relative * mean
+    sd = pooled_sd(stats_v)
     cost = [np.sum(((times(g) - mean) / (sd / np.sqrt(stats_v["count"]))) ** 2) for g in gains]
     best = float(gains[int(np.argmin(cost))])
     off_sd = np.abs(times(best) - mean) / sd
