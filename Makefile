@@ -107,8 +107,11 @@ benchmark-concealed: setup
 report: setup
 	$(POTATODEM) report $(RESULTS)
 
+# The suite on every core (pytest-xdist), a test file per worker: a file's tests share its
+# LIGGGHTS runs. TEST_WORKERS=0 runs it in one process.
+TEST_WORKERS ?= auto
 test: setup browser
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 # Only the tests that run the real LIGGGHTS binary on small decks.
 smoke: setup

@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -47,20 +46,20 @@ from potatodem.campaign import RunStore  # noqa: E402
 from potatodem.datasets import load_dataset  # noqa: E402
 from potatodem.diagnosis import hopper_diag  # noqa: E402
 from potatodem.presets import get_preset  # noqa: E402
-from potatodem.shapes.mix import mix_from_dataset  # noqa: E402
 
 VOLTS = (110.0, 170.0)  # the study's range: the design spans it with the diagnosis's margin
 N_TUBERS = 8
 
 
-def design_times(rig, label: str) -> np.ndarray:
-    """(half, discharge) ln times of the diagnosis's amplitude design at no lag."""
+def design_times(rig, label: str, deck: dict | None = None) -> np.ndarray:
+    """(half, discharge) ln times of the diagnosis's amplitude design at no lag, with the
+    deck variables ``deck`` (the cut-face friction ratio, the size spread) changed."""
     z_tab = rig.table_z0_m(np.array(VOLTS))
     lo, hi = hopper_diag.Z0_MARGIN[0] * z_tab.min(), hopper_diag.Z0_MARGIN[1] * z_tab.max()
-    points = rig.design(lo, hi, with_lag=False)
+    points = rig.design(lo, hi)
     specs = [
-        rig.spec(z, lag, s, N_TUBERS, hopper_diag.TIME_LIMIT_S, label=f"{label} z0 {z * 1e3:.4f}")
-        for z, lag, s in points
+        rig.spec(z, {**d, **(deck or {})}, s, N_TUBERS, hopper_diag.TIME_LIMIT_S, f"{label} {z}")
+        for z, d, s in points
     ]
     rows = []
     for (z, _, _), o in zip(points, rig.run(specs), strict=True):
@@ -105,19 +104,13 @@ def main(argv=None) -> int:
     base = design_times(rig, "hopper diagnosis")
     # the half-load time's slope against ln z0 (a straight line over the design)
     slope = float(np.polyfit(base[:, 0], base[:, 1], 1)[0])
-    card, mix = rig.card, rig.campaign.mix
     variants = []
-    mu = card.pair("friction", "potato", "steel")
     for r in args.friction_ratios:
-        rig.card = card.with_pair("friction", "flesh", "steel", mu * r)
-        variants.append((f"flesh-steel friction x {r:g}", design_times(rig, f"cut-face {r:g}")))
-    rig.card = card
-    hopper_preset = replace(preset, clump_spheres=preset.hopper_clump_spheres)
+        times = design_times(rig, f"cut-face {r:g}", {"flesh_friction_ratio": r})
+        variants.append((f"flesh-steel friction x {r:g}", times))
     for s in args.size_spreads:
-        rig.campaign.mix = mix_from_dataset(dataset, hopper_preset, extra_size_spread=s)
-        rig.bounding = rig.campaign.mix.max_bounding_radius_m()
-        variants.append((f"size spread + {s:g}", design_times(rig, f"spread {s:g}")))
-    rig.campaign.mix, rig.bounding = mix, mix.max_bounding_radius_m()
+        times = design_times(rig, f"spread {s:g}", {"size_spread": s})
+        variants.append((f"size spread + {s:g}", times))
 
     print(
         f"\nhopper sensitivity, {args.dataset} at {preset.name}, {N_TUBERS} tubers, "

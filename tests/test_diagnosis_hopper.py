@@ -15,29 +15,42 @@ Z_REF = 0.33e-3
 VOLTS = (110.0, 130.0, 150.0, 170.0)
 
 
-def _ln_half(z0, lag):
+def _ln_half(z0, lag, ratio=1.0):
     """ln of the half-load time: about t ~ z0^-0.9, a lag slowing it quadratically (as the
-    smoke-fidelity LIGGGHTS runs: a few per cent at 20 deg, twice as long at 40 deg)."""
+    smoke-fidelity LIGGGHTS runs: a few per cent at 20 deg, twice as long at 40 deg), a
+    higher cut-face friction against the bowl speeding it, the more at high amplitude (a
+    shape of the test's choosing, the runs' own is far weaker)."""
     u = np.log(z0 / Z_REF)
     d = lag / hopper_diag.LAG_SCALE_DEG
-    return np.log(12.0) - 0.9 * u + 0.1 * u * u + 0.05 * d + 0.35 * d * d
+    f = (ratio - 1.0) / 0.25
+    return np.log(12.0) - 0.9 * u + 0.1 * u * u + 0.05 * d + 0.35 * d * d - 0.2 * f - 0.1 * u * f
 
 
-def _surface():
+def _surface(deck=("phase_lag_deg",)):
+    """Runs drawn from :func:`_ln_half` over the design's amplitudes and the levels of the
+    deck variables ``deck``."""
+    points = [(z, {}) for z in np.geomspace(0.2e-3, 0.5e-3, 6)]
+    for name in deck:
+        points += [
+            (z, {name: level})
+            for level in hopper_diag.DECK[name][3]
+            for z in np.geomspace(0.2e-3, 0.5e-3, 6)
+        ]
     runs = []
-    for lag in (0.0, *hopper_diag.LAG_DESIGN_DEG):
-        for z in np.geomspace(0.2e-3, 0.5e-3, 6):
-            half = float(np.exp(_ln_half(z, lag)))
-            runs.append(
-                {
-                    "z0_m": z,
-                    "lag_deg": lag,
-                    "seed": 0,
-                    "run": "-",
-                    "half_s": half,
-                    "discharge_s": 1.5 * half,
-                }  # fmt: skip
-            )
+    for z, values in points:
+        lag, ratio = values.get("phase_lag_deg", 0.0), values.get("flesh_friction_ratio", 1.0)
+        half = float(np.exp(_ln_half(z, lag, ratio)))
+        runs.append(
+            {
+                "z0_m": z,
+                "lag_deg": lag,
+                "flesh_friction_ratio": ratio,
+                "seed": 0,
+                "run": "-",
+                "half_s": half,
+                "discharge_s": 1.5 * half,
+            }  # fmt: skip
+        )
     return hopper_diag.FlowSurface(hopper_diag.GAIN, Z_REF, runs, (0.6, 1.5))
 
 
@@ -45,7 +58,7 @@ def _table_z0(v):
     return 2.35e-6 * np.asarray(v, float)  # the bundled placeholder: z0 proportional to V
 
 
-def _problem(truth, seed=0, per_voltage=5, gain_sd=None):
+def _problem(truth, seed=0, per_voltage=5, gain_sd=None, deck=("phase_lag_deg",)):
     rng = np.random.default_rng(seed)
     v = np.repeat(VOLTS, per_voltage)
     n = len(v)
@@ -70,7 +83,8 @@ def _problem(truth, seed=0, per_voltage=5, gain_sd=None):
         * (1 + truth.get("amplitude_drift", 0.0) * hours)
     )
     common = rng.normal(0, 0.08, n)  # a run's own luck moves both times
-    table["half"] = _ln_half(z0, truth.get("phase_lag_deg", 0.0)) + common
+    lag, ratio = truth.get("phase_lag_deg", 0.0), truth.get("flesh_friction_ratio", 1.0)
+    table["half"] = _ln_half(z0, lag, ratio) + common
     table["discharge"] = table["half"] + np.log(1.5) + common + rng.normal(0, 0.1, n)
     table["discharge_s"] = np.exp(table["discharge"])
     comps = ("half", "discharge")
@@ -78,7 +92,7 @@ def _problem(truth, seed=0, per_voltage=5, gain_sd=None):
     corr = noise_correlation(table, comps, sigma, by="voltage_v", covariates=("hours",))
     obs = DropObservations("trials", table, sigma, comps, "test", None, corr)
     problem = hopper_diag.HopperProblem(
-        obs, {hopper_diag.GAIN.id: _surface()}, np.random.default_rng(seed), 199
+        obs, {hopper_diag.GAIN.id: _surface(deck)}, np.random.default_rng(seed), 199
     )
     problem.z_table = _table_z0(v)
     problem.gain_sd = gain_sd
@@ -110,6 +124,41 @@ def test_a_hidden_excitation_effect_is_found_and_recovered(truth, expected, name
     cand = next(c for c in sel["candidates"] if c["id"] == expected)
     lo, hi = cand["parameters"][name]["interval_95"]
     assert lo < truth[name] < hi
+
+
+def test_the_surface_takes_each_deck_variable_the_runs_vary():
+    both = _surface(("phase_lag_deg", "flesh_friction_ratio"))
+    assert both.dims == ("phase_lag_deg", "flesh_friction_ratio") and both.n_coef == 9
+    z = np.array([0.25e-3, 0.4e-3])
+    deck = {"phase_lag_deg": 25.0, "flesh_friction_ratio": 1.3}
+    assert both.at("half", z, deck) == pytest.approx(_ln_half(z, 25.0, 1.3), abs=1e-9)
+    # a variable the runs do not vary is not in the surface (held at off)
+    lag_only = _surface()
+    assert lag_only.dims == ("phase_lag_deg",) and lag_only.ranges["size_spread"] == (0.0, 0.0)
+    # beyond its design a deck variable is held at the design's edge
+    edge = {"flesh_friction_ratio": 1.6}
+    assert both.at("half", z, {"flesh_friction_ratio": 2.5}) == pytest.approx(
+        both.at("half", z, edge)
+    )
+
+
+def test_a_hidden_cut_face_friction_is_found_with_a_measured_table():
+    problem = _problem({"flesh_friction_ratio": 1.4}, gain_sd=0.03, deck=("flesh_friction_ratio",))
+    assert "its design (phase_lag_deg) was not run" in problem.applicable()["excitation-phase-lag"]
+    sel = drop_diag.select(problem)
+    assert sel["accepted"][:1] == ["cut-face-contact"], [
+        (c["id"], c["reason"]) for c in sel["candidates"]
+    ]
+    cand = next(c for c in sel["candidates"] if c["id"] == "cut-face-contact")
+    lo, hi = cand["parameters"]["flesh_friction_ratio"]["interval_95"]
+    assert lo < 1.4 < hi
+
+
+def test_a_cut_face_friction_under_a_free_gain_is_not_testable():
+    problem = _problem({"flesh_friction_ratio": 1.4}, deck=("flesh_friction_ratio",))
+    why = problem.applicable()
+    assert "measured amplitude table" in why["cut-face-contact"]
+    assert "measured amplitude table" in why["specimen-mass-size"]
 
 
 def test_a_lag_under_a_free_gain_is_not_claimed():

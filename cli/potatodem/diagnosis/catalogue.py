@@ -693,11 +693,11 @@ CATALOGUE: tuple[Effect, ...] = (
 # switch, ranges and signature are known, the refit is not built)
 REFITTED: dict[str, tuple[str, ...]] = {
     "speed-dependent-restitution": ("drop",),
-    "cut-face-contact": ("incline",),
+    "cut-face-contact": ("incline", "hopper"),
     "camera-scale": ("drop",),
     "frame-rate": ("drop",),
     "height-datum": ("drop", "guide"),
-    "specimen-mass-size": ("guide",),
+    "specimen-mass-size": ("guide", "hopper"),
     "session-drift": ("drop", "guide", "incline", "hopper"),
     "excitation-amplitude": ("hopper",),
     "excitation-phase-lag": ("hopper",),

@@ -33,6 +33,7 @@ def _param_text(name: str, p: dict) -> str:
         "amplitude_exponent": "amplitude exponent p in z0 ~ V^p",
         "phase_lag_deg": "torsion phase lag (deg)",
         "amplitude_drift": "amplitude drift per hour",
+        "size_spread": "extra relative size spread",
     }.get(name, name)
 
     def f(v):
@@ -401,6 +402,7 @@ def diagnose_dataset(
                     "scatter_ln": surface.scatter,
                     "gain_bounds": list(surface.gain_bounds),
                     "lag_range_deg": list(surface.lag_range),
+                    "deck_ranges": {n: list(r) for n, r in surface.ranges.items()},
                 }
             }
             per_test["hopper"] = _test_result(problem, selection, confirmation, plot, extra)

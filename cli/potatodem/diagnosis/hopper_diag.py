@@ -12,9 +12,11 @@ the session taken out first.
 
 Model: the hopper deck of the validation (the dataset's bowl, mix and springs at the
 preset's fidelity) loaded with the recorded number of tubers and run in LIGGGHTS over a
-design of vertical amplitudes z0 (and, for the phase-lag candidate, torsion lags), each
-point with replicate seeds. The times' logarithms are fitted by a quadratic surface in
-ln z0 (and the lag): the surrogate, which averages the runs' own replicate scatter. The
+design of vertical amplitudes z0 (and, with a measured amplitude table, of the deck
+variables the candidates change: torsion lags, cut-face friction ratios, size spreads),
+each point with replicate seeds. The times' logarithms are fitted by a quadratic surface
+in ln z0 and the deck variables: the surrogate, which averages the runs' own replicate
+scatter. The
 baseline is the amplitude table times one gain, refitted (the study's table is missing;
 even a measured one carries its sensor's calibration).
 
@@ -22,7 +24,11 @@ Candidates:
 
 * ``excitation-amplitude``: z0 = gain z_table(V) (V / V_ref)^(p - 1), p the exponent;
 * ``excitation-phase-lag``: the torsion lags the vertical motion by ``phase_lag_deg``;
-* ``session-drift``: the amplitude drifts over the session (the coil warms), z0 (1 + a t).
+* ``session-drift``: the amplitude drifts over the session (the coil warms), z0 (1 + a t);
+* ``cut-face-contact``: the cut faces' friction against the steel bowl is
+  ``flesh_friction_ratio`` times the skin's (the incline's parameter);
+* ``specimen-mass-size``: the bulk sample's sizes spread by ``size_spread`` (relative sd)
+  beyond the shape library's measured spread.
 
 An accepted effect is confirmed by direct LIGGGHTS runs at its fitted value at every
 recorded voltage. The held-out score pools three folds (every third trial in turn).
@@ -70,6 +76,15 @@ LAG_DESIGN_DEG = (10.0, 25.0, 40.0)
 LAG_Z0_LEVELS = 4
 LAG_SEEDS = 2
 LAG_SCALE_DEG = 30.0  # the surface's lag variable is lag / 30 deg
+# the surface's deck variables besides ln z0: each with its run key, off value and scale
+# (the surface's variable is (value - off) / scale), and its design levels besides off. The
+# cut-face friction (the flesh-steel friction over the skin's, the incline's parameter) and
+# the bulk size spread span their catalogue ranges.
+DECK = {
+    "phase_lag_deg": ("lag_deg", 0.0, LAG_SCALE_DEG, LAG_DESIGN_DEG),
+    "flesh_friction_ratio": ("flesh_friction_ratio", 1.0, 0.25, (0.7, 1.3, 1.6)),
+    "size_spread": ("size_spread", 0.0, 0.15, (0.15, 0.3)),
+}
 # a measured amplitude table's scale is known to this relative sd unless the dataset says
 # (tests.hopper.amplitude_accuracy): an accelerometer's calibration (assumed)
 DEFAULT_AMPLITUDE_ACCURACY = 0.05
@@ -93,11 +108,21 @@ class HopperModel:
 GAIN = HopperModel()
 
 
+def deck_values(values=None) -> dict[str, float]:
+    """Every deck variable of the surface at ``values`` (a dict by parameter name, or a
+    lag in degrees), the others off."""
+    if values is None or not isinstance(values, dict):
+        values = {"phase_lag_deg": 0.0 if values is None else values}
+    return {name: float(values.get(name, off)) for name, (_, off, _, _) in DECK.items()}
+
+
 @dataclass
 class FlowSurface:
-    """ln time of each component as a quadratic in u = ln(z0 / z_ref) and d = lag / 30°,
-    fitted to replicate LIGGGHTS runs; ``gain_bounds`` keep the baseline's z0 inside the
-    design at every recorded voltage.
+    """ln time of each component as a quadratic in u = ln(z0 / z_ref) and each deck
+    variable the runs vary (:data:`DECK`: the lag, d = lag / 30°, the cut-face friction
+    and the size spread; each with its square and its product with u), fitted to replicate
+    LIGGGHTS runs; ``gain_bounds`` keep the baseline's z0 inside the design at every
+    recorded voltage.
 
     The runs scatter (a run's own luck), so the coefficients carry a statistical error:
     ``coef_cov``, the joint covariance of every component's coefficients (the components
@@ -106,28 +131,33 @@ class FlowSurface:
 
     model: HopperModel
     z_ref_m: float
-    runs: list[dict]  # z0_m, lag_deg, seed, half_s, discharge_s, run
+    runs: list[dict]  # z0_m, lag_deg (and any other DECK run key), seed, half_s, discharge_s
     gain_bounds: tuple[float, float]
     coef: dict = field(default_factory=dict)
     scatter: dict = field(default_factory=dict)
 
     def __post_init__(self):
         z = np.array([r["z0_m"] for r in self.runs])
-        lag = np.array([r["lag_deg"] for r in self.runs])
         self.u_range = (
             float(np.log(z.min() / self.z_ref_m)),
             float(np.log(z.max() / self.z_ref_m)),
         )
-        self.lag_range = (float(lag.min()), float(lag.max()))
-        self.has_lag = self.lag_range[1] > self.lag_range[0]
+        self.ranges: dict[str, tuple[float, float]] = {}
+        for name, (key, off, _, _) in DECK.items():
+            v = np.array([r.get(key, off) for r in self.runs], float)
+            self.ranges[name] = (float(v.min()), float(v.max()))
+        # the deck variables the runs vary, in DECK's order
+        self.dims = tuple(n for n, (lo, hi) in self.ranges.items() if hi > lo)
+        self.lag_range = self.ranges["phase_lag_deg"]
+        self.has_lag = "phase_lag_deg" in self.dims
         # the runs that gave both times (a stalled run gives neither: it is left out)
         ok = [r for r in self.runs if all(r.get(c) is not None for c in COMPONENT_COLUMNS.values())]
         self.components: tuple[str, ...] = ()
         if len(ok) < 8:
             return
         u = np.log(np.array([r["z0_m"] for r in ok]) / self.z_ref_m)
-        d = np.array([r["lag_deg"] for r in ok]) / LAG_SCALE_DEG
-        x = self._design(u, d)
+        deck = {n: np.array([r.get(key, off) for r in ok]) for n, (key, off, _, _) in DECK.items()}
+        x = self._design(u, deck)
         y = np.column_stack(
             [np.log(np.array([r[c] for r in ok], float)) for c in COMPONENT_COLUMNS.values()]
         )
@@ -147,14 +177,18 @@ class FlowSurface:
 
     @property
     def n_coef(self) -> int:
-        return 6 if self.has_lag else 3
+        return 3 + 3 * len(self.dims)
 
     def coef_names(self, components) -> tuple[str, ...]:
         return tuple(f"surface_{c}_{k}" for c in components for k in range(self.n_coef))
 
-    def _design(self, u, d):
+    def _design(self, u, deck: dict):
+        """Columns 1, u, u^2, then d, d^2, u d for each varied deck variable (``deck``:
+        its values by parameter name)."""
         cols = [np.ones_like(u), u, u * u]
-        if self.has_lag:
+        for name in self.dims:
+            _, off, scale, _ = DECK[name]
+            d = (np.asarray(deck[name], float) - off) / scale
             cols += [d, d * d, u * d]
         return np.column_stack(cols)
 
@@ -162,19 +196,24 @@ class FlowSurface:
     def bounds(self) -> tuple[float, float]:
         return self.gain_bounds
 
-    def at(self, comp: str, z0_m, lag_deg=0.0, coef=None) -> np.ndarray:
-        """ln time at ``z0_m`` and ``lag_deg`` (held at the design's edges), with the
-        fitted coefficients or ``coef``."""
+    def at(self, comp: str, z0_m, deck=0.0, coef=None) -> np.ndarray:
+        """ln time at ``z0_m`` and ``deck`` (a lag in degrees, or the deck variables by
+        name; held at the design's edges), with the fitted coefficients or ``coef``."""
         beta = self.coef[comp] if coef is None else np.asarray(coef, float)
-        return self.design_at(z0_m, lag_deg) @ beta
+        return self.design_at(z0_m, deck) @ beta
 
-    def design_at(self, z0_m, lag_deg=0.0) -> np.ndarray:
-        """The surface's design matrix at ``z0_m`` and ``lag_deg`` (held at the design's
-        edges): ln times are this times a component's coefficients."""
+    def design_at(self, z0_m, deck=0.0) -> np.ndarray:
+        """The surface's design matrix at ``z0_m`` and ``deck`` (a lag in degrees, or the
+        deck variables by name; held at the design's edges): ln times are this times a
+        component's coefficients."""
         z0 = np.asarray(z0_m, float)
         u = np.clip(np.log(np.maximum(z0, 1e-9) / self.z_ref_m), *self.u_range)
-        d = np.clip(np.broadcast_to(np.asarray(lag_deg, float), u.shape), *self.lag_range)
-        return self._design(u, d / LAG_SCALE_DEG)
+        values = deck_values(deck)
+        held = {
+            n: np.clip(np.broadcast_to(np.asarray(v, float), u.shape), *self.ranges[n])
+            for n, v in values.items()
+        }
+        return self._design(u, held)
 
 
 class HopperRigDiag:
@@ -188,29 +227,59 @@ class HopperRigDiag:
         protocol = HopperProtocol.from_dataset(dataset, preset)
         self.campaign = HopperCampaign.build(dataset, preset, protocol)
         self.card = self.campaign.card()
-        self.bounding = self.campaign.mix.max_bounding_radius_m()
+        self._mixes: dict = {}
 
     def table_z0_m(self, voltage) -> np.ndarray:
         return np.array([self.campaign.amplitudes.z0_m(v) for v in np.atleast_1d(voltage)])
 
-    def spec(self, z0_m, lag_deg, seed, n_tubers, limit_s, label=None):
+    def spec(self, z0_m, deck, seed, n_tubers, limit_s, label=None):
+        """The run at ``z0_m`` and ``deck`` (a lag in degrees, or the deck variables by
+        name: the lag, the cut-face friction ratio against steel, the size spread)."""
         from potatodem.experiments import hopper
 
+        values = deck_values(deck)
+        lag, ratio, spread = (values[n] for n in DECK)
+        card = self.card
+        if ratio != 1.0:
+            skin = card.pair("friction", "potato", "steel")
+            card = card.with_pair("friction", "flesh", "steel", skin * ratio)
+        mix = self.mix(spread)
+        changed = "".join(
+            f" {DECK[n][0].replace('_', ' ')} {v:g}"
+            for n, v in values.items()
+            if n != "phase_lag_deg" and v != DECK[n][1]
+        )
         phi0 = self.campaign.rig.torsion_deg(z0_m)
         return hopper.hopper_spec(
-            self.card,
-            self.campaign.mix,
+            card,
+            mix,
             self.campaign.rig,
             self.preset,
             float(z0_m),
             int(n_tubers),
             float(limit_s),
-            label or f"hopper diagnosis z0 {z0_m * 1e3:.4f} mm lag {lag_deg:g} seed {seed}",
+            label or f"hopper diagnosis z0 {z0_m * 1e3:.4f} mm lag {lag:g}{changed} seed {seed}",
             seed=int(seed),
             phi0_deg=phi0,
-            bounding_radius_m=self.bounding,
-            phase_lag_deg=float(lag_deg),
+            bounding_radius_m=mix.max_bounding_radius_m(),
+            phase_lag_deg=lag,
         )
+
+    def mix(self, size_spread: float = 0.0):
+        """The dataset's hopper mix, with ``size_spread`` added in quadrature to every
+        subtype's measured size sd (the catalogue's bulk size spread)."""
+        if not size_spread:
+            return self.campaign.mix
+        if size_spread not in self._mixes:
+            from dataclasses import replace
+
+            from potatodem.shapes.mix import mix_from_dataset
+
+            preset = replace(self.preset, clump_spheres=self.preset.hopper_clump_spheres)
+            self._mixes[size_spread] = mix_from_dataset(
+                self.dataset, preset, extra_size_spread=size_spread
+            )
+        return self._mixes[size_spread]
 
     def run(self, specs) -> list:
         return execute(self.store, specs, workers=self.workers, report=self.report)
@@ -225,35 +294,39 @@ class HopperRigDiag:
         half = half_load_time(crossings, np.arange(1, crossings.size + 1), n_tubers)
         return {"half_s": half, "discharge_s": obs.get("discharge_time_s")}
 
-    def design(self, z_lo, z_hi, with_lag: bool) -> list[tuple[float, float, int]]:
+    def design(self, z_lo, z_hi, dims=()) -> list[tuple[float, dict, int]]:
+        """(z0, deck variables, seed) of every design run: the amplitudes at no deck
+        change, then for each deck variable in ``dims`` its levels over fewer amplitudes."""
+        off = deck_values()
         points = [
-            (float(z), 0.0, GRID_SEED + s)
+            (float(z), off, GRID_SEED + s)
             for z in np.geomspace(z_lo, z_hi, Z0_LEVELS)
             for s in range(BASE_SEEDS)
         ]
-        if with_lag:
+        for name in dims:
             points += [
-                (float(z), lag, GRID_SEED + s)
-                for lag in LAG_DESIGN_DEG
+                (float(z), {**off, name: float(level)}, GRID_SEED + s)
+                for level in DECK[name][3]
                 for z in np.geomspace(z_lo, z_hi, LAG_Z0_LEVELS)
                 for s in range(LAG_SEEDS)
             ]
         return points
 
-    def surface(self, obs: DropObservations, with_lag: bool = True) -> FlowSurface:
+    def surface(self, obs: DropObservations, dims=()) -> FlowSurface:
+        """The flow surface over the amplitudes that cover the recorded voltages and the
+        deck variables ``dims``."""
         table = obs.table
         volts = np.sort(table["voltage_v"].unique())
         z_tab = self.table_z0_m(volts)
         z_lo, z_hi = Z0_MARGIN[0] * z_tab.min(), Z0_MARGIN[1] * z_tab.max()
         n = int(table["n_tubers"].iloc[0])
         limit = time_limit(table)
-        points = self.design(z_lo, z_hi, with_lag)
-        outcomes = self.run([self.spec(z, lag, s, n, limit) for z, lag, s in points])
+        points = self.design(z_lo, z_hi, dims)
+        outcomes = self.run([self.spec(z, deck, s, n, limit) for z, deck, s in points])
         runs = []
-        for (z, lag, s), o in zip(points, outcomes, strict=True):
-            runs.append(
-                {"z0_m": z, "lag_deg": lag, "seed": s, "run": o.run_dir.name, **self.times(o, n)}
-            )
+        for (z, deck, s), o in zip(points, outcomes, strict=True):
+            keys = {DECK[name][0]: v for name, v in deck.items()}
+            runs.append({"z0_m": z, **keys, "seed": s, "run": o.run_dir.name, **self.times(o, n)})
         missing = sum(r["discharge_s"] is None for r in runs)
         if missing:
             self.report(f"hopper design: {missing} of {len(runs)} runs did not discharge in time")
@@ -422,18 +495,22 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
 
     test = "hopper"
     base_model = GAIN
-    candidates = ("excitation-amplitude", "excitation-phase-lag", "session-drift")
+    candidates = (
+        "excitation-amplitude",
+        "excitation-phase-lag",
+        "session-drift",
+        "cut-face-contact",
+        "specimen-mass-size",
+    )
     contact: dict = {}
     extra = {
         "excitation-amplitude": "amplitude_exponent",
         "excitation-phase-lag": "phase_lag_deg",
         "session-drift": "amplitude_drift",
+        "cut-face-contact": "flesh_friction_ratio",
+        "specimen-mass-size": "size_spread",
     }
-    affects = {
-        "excitation-amplitude": ("half", "discharge"),
-        "excitation-phase-lag": ("half", "discharge"),
-        "session-drift": ("half", "discharge"),
-    }
+    affects = {e: ("half", "discharge") for e in extra}
     covariates = (
         ("voltage", "voltage_v", "trend"),
         ("voltage", "voltage_v", "groups"),
@@ -521,16 +598,16 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
         effect = next(e for e, p in self.extra.items() if p == name)
         par = next(p for p in get_effect(effect).parameters if p.name == name)
         low, high = float(par.low), float(par.high)
-        if name == "phase_lag_deg":  # only as far as the lag design reaches
-            grid = self.grids[GAIN.id]
-            low, high = max(low, grid.lag_range[0]), min(high, grid.lag_range[1])
+        if name in DECK:  # a deck variable: only as far as its design reaches
+            lo, hi = self.grids[GAIN.id].ranges[name]
+            low, high = max(low, lo), min(high, hi)
         return low, high, float(par.off_value)
 
     def describe_base(self, x) -> str:
         return GAIN.describe(x[0])
 
     def start_values(self, name: str) -> tuple[float, ...]:
-        if name == "phase_lag_deg":  # the lag's effect is flat near 0: start across it too
+        if name in DECK:  # a deck variable's effect may be flat near off: start across it
             low, high, _ = self.extra_range(name)
             return tuple(float(v) for v in np.linspace(low, high, 4)[:-1])
         return super().start_values(name)
@@ -574,7 +651,7 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
         grid, names = self.structure(effects)
         p = dict(zip(names, x, strict=True))
         z0 = self._amplitudes(p, *self._trial_arrays(rows))
-        x_design = grid.design_at(z0, float(p.get("phase_lag_deg", 0.0)))
+        x_design = grid.design_at(z0, deck_values(p))
         n = grid.n_coef
         return {
             c: x_design @ np.array([p[f"surface_{c}_{k}"] for k in range(n)])
@@ -584,20 +661,28 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
     def applicable(self) -> dict[str, str | None]:
         t = self.obs.table
         grid = self.grids[GAIN.id]
+
+        def deck(name: str, what: str) -> str | None:
+            # a change of the flow at every voltage alike is, under a free gain, a
+            # different amplitude: only a measured table separates the two
+            if self.gain_sd is None:
+                return (
+                    "needs a measured amplitude table (tests.hopper.amplitude_status = "
+                    f"'measured'): with the placeholder's free gain {what} at every voltage "
+                    "is a different amplitude"
+                )
+            return None if name in grid.dims else f"its design ({name}) was not run"
+
         return {
             "excitation-amplitude": None
             if t["voltage_v"].nunique() >= 3
             else "needs trials at three voltages or more",
-            "excitation-phase-lag": "needs a measured amplitude table "
-            "(tests.hopper.amplitude_status = 'measured'): with the placeholder's free gain "
-            "a lag's slowing at every voltage is a lower amplitude"
-            if self.gain_sd is None
-            else None
-            if grid.has_lag
-            else "the lag design was not run",
+            "excitation-phase-lag": deck("phase_lag_deg", "a lag's slowing"),
             "session-drift": None
             if t["hours"].nunique() >= 3
             else "needs each trial's time in the session (elapsed_min)",
+            "cut-face-contact": deck("flesh_friction_ratio", "a cut-face friction's change"),
+            "specimen-mass-size": deck("size_spread", "a size spread's change"),
         }
 
     def heldout_error(self, data, pred, test, groups) -> float:
@@ -616,8 +701,8 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
 
 def hopper_problem(dataset, preset, store, workers, rng, bootstrap, report):
     """The hopper's problem and rig, or (None, None) without ``tests.hopper.trials``. The
-    lag design is run only with a measured amplitude table (else the lag is not testable:
-    :meth:`HopperProblem.applicable`)."""
+    deck variables' designs (lag, cut-face friction, size spread) are run only with a
+    measured amplitude table (else they are not testable: :meth:`HopperProblem.applicable`)."""
     obs = load_hopper(dataset)
     if obs is None:
         return None, None
@@ -628,7 +713,7 @@ def hopper_problem(dataset, preset, store, workers, rng, bootstrap, report):
     except DatasetError as exc:
         raise PotatodemError(f"{dataset.toml_path}: tests.hopper.trials: {exc}") from None
     measured = rig.campaign.amplitudes.status == "measured"
-    surface = rig.surface(obs, with_lag=measured)
+    surface = rig.surface(obs, dims=tuple(DECK) if measured else ())
     for c in obs.components:
         if c not in surface.coef:
             raise PotatodemError(
@@ -663,10 +748,10 @@ def confirm(problem: HopperProblem, rig: HopperRigDiag, selection, report) -> di
     first = table.groupby("voltage_v").head(1).set_index("voltage_v").loc[volts].reset_index()
     z_tab = rig.table_z0_m(volts)
     z0 = problem.amplitudes(p, first.assign(hours=float(table["hours"].mean())), z_tab)
-    lag = float(p.get("phase_lag_deg", 0.0))
+    deck = deck_values(p)
     n = int(table["n_tubers"].iloc[0])
     limit = time_limit(table)
-    specs = [rig.spec(z, lag, CONFIRM_SEED + s, n, limit) for z in z0 for s in range(2)]
+    specs = [rig.spec(z, deck, CONFIRM_SEED + s, n, limit) for z in z0 for s in range(2)]
     outcomes = rig.run(specs)
     grid = problem.grids[GAIN.id]
     rows = []
@@ -681,7 +766,7 @@ def confirm(problem: HopperProblem, rig: HopperRigDiag, selection, report) -> di
             vals = [t[COMPONENT_COLUMNS[c]] for t in pair if t[COMPONENT_COLUMNS[c]] is not None]
             row[f"{c}_direct"] = float(np.mean(np.log(vals))) if vals else None
             coef = [p[f"surface_{c}_{k}"] for k in range(grid.n_coef)]
-            row[f"{c}_surrogate"] = float(grid.at(c, [z0[i]], lag, coef)[0])
+            row[f"{c}_surrogate"] = float(grid.at(c, [z0[i]], deck, coef)[0])
         rows.append(row)
     diffs = [
         abs(r[f"{c}_direct"] - r[f"{c}_surrogate"])

@@ -653,11 +653,11 @@ def generate_hopper(case: HopperCase, rig, out_dir: Path, seed: int, report):
         * (v / v_ref) ** (truth.get("amplitude_exponent", 1.0) - 1.0)
         * (1.0 + truth.get("amplitude_drift", 0.0) * (hours - hours.mean()))
     )
-    lag = float(truth.get("phase_lag_deg", 0.0))
+    deck = hopper_diag.deck_values(truth)  # the lag, cut-face friction, size spread
     specs = [
         rig.spec(
             float(z),
-            lag,
+            deck,
             SYNTH_SEED + 100 * seed + i,
             case.n_tubers,
             case.limit_s,
@@ -696,7 +696,7 @@ def generate_hopper(case: HopperCase, rig, out_dir: Path, seed: int, report):
     # mean within the campaign's replicate sd (pooled relative scatter times each mean, as
     # for the drop: a 5-test sample sd alone scatters by a factor of two)
     obs = hopper_diag.load_hopper(_reload(out))
-    surface = rig.surface(obs, with_lag=False)
+    surface = rig.surface(obs)
     stats_v = plan.groupby("voltage_v")["discharge_s"].agg(["mean", "std", "count"])
     vs = stats_v.index.to_numpy(float)
     z_tab = rig.table_z0_m(vs)
