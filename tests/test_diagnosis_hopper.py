@@ -250,6 +250,42 @@ def test_the_joint_check_names_each_accepted_effect_on_every_other_test():
     assert rows["drop"]["status"].startswith("not in this test's model")
 
 
+def test_a_shared_parameter_is_held_at_the_other_tests_value_in_the_joint_check():
+    """The incline's accepted cut-face friction ratio, held in the hopper's fit: within the
+    hopper's noise when its recordings carry the same ratio, worse beyond it when they
+    carry none."""
+    from types import SimpleNamespace
+
+    from potatodem.diagnosis.diagnose import joint_check
+
+    def incline(ratio):
+        problem = SimpleNamespace(extra={"cut-face-contact": "flesh_friction_ratio"})
+        final = SimpleNamespace(params=lambda: {"theta": 0.45, "flesh_friction_ratio": ratio})
+        return problem, {"final": final}
+
+    per_test = {
+        "incline": {"accepted": ["cut-face-contact"], "candidates": []},
+        "hopper": {
+            "accepted": [],
+            "candidates": [{"id": "cut-face-contact", "delta_bic": -2.0}],
+        },
+    }
+    rows = {}
+    for truth, held in ((1.4, 1.4), (1.0, 1.6)):
+        hopper = _problem(
+            {"flesh_friction_ratio": truth}, gain_sd=0.03, deck=("flesh_friction_ratio",)
+        )
+        fitted = {"incline": incline(held), "hopper": (hopper, {"baseline": hopper.fit(())})}
+        (rows[truth],) = joint_check(per_test, fitted)
+    assert rows[1.4]["within_noise"] and rows[1.4]["delta_chi2_held"] < 0
+    assert not rows[1.0]["within_noise"] and rows[1.0]["delta_chi2_held"] > 3.841
+    assert "worse beyond its noise" in rows[1.0]["status"]
+    # beyond the hopper's design the value is not checked, and the row says so
+    fitted = {"incline": incline(1.9), "hopper": fitted["hopper"]}
+    (row,) = joint_check(per_test, fitted)
+    assert "outside what hopper can test" in row["status"] and "within_noise" not in row
+
+
 def test_a_candidate_only_the_held_out_check_refuses_is_named_with_how_to_tell():
     """An effect that reconciles the recordings (BIC, interval) but is not confirmed by the
     held-out trials is not accepted; the statement gives its value and the measurement

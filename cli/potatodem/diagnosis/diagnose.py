@@ -167,12 +167,21 @@ def confirm(problem, rig, selection, report) -> dict | None:
     return {"model": model.id, "theta": theta, "runs": rows, "max_ratio_difference": worst}
 
 
-def joint_check(per_test: dict) -> list[dict]:
+# a shared parameter held at another test's value must not raise this test's chi-square by
+# more than this over its own baseline: the 95 % point of chi-square with one degree
+JOINT_CHI2_MAX = 3.841
+
+
+def joint_check(per_test: dict, fitted: dict | None = None) -> list[dict]:
     """Across tests: every effect accepted on one test, against each other diagnosed test.
     An effect that enters no other test's model leaves it unchanged. One that the other
     test refits does so with that test's own parameter (a drift of restitution and a drift
     of the hopper's amplitude are different quantities): the row gives its BIC change
-    there and whether it was accepted there too."""
+    there and whether it was accepted there too. When both tests' models share the
+    parameter (the cut faces' friction against steel on the incline and in the hopper) and
+    ``fitted`` holds each test's problem and selection, the other test is refitted with the
+    parameter held at the accepted value: its chi-square change over its own baseline,
+    and whether that stays within its noise (:data:`JOINT_CHI2_MAX`)."""
     rows = []
     for test, r in per_test.items():
         for effect in r["accepted"]:
@@ -194,8 +203,42 @@ def joint_check(per_test: dict) -> list[dict]:
                             "accepted": effect in o["accepted"],
                         }
                     )
+                    shared = _held_at(fitted, test, other, effect) if fitted else None
+                    if shared:
+                        row.update(shared)
                 rows.append(row)
     return rows
+
+
+def _held_at(fitted: dict, test: str, other: str, effect: str) -> dict | None:
+    """``other``'s fit with ``effect``'s parameter held at the value ``test`` accepted, when
+    the two tests' models share that parameter."""
+    if test not in fitted or other not in fitted:
+        return None
+    (problem, selection), (o_problem, o_selection) = fitted[test], fitted[other]
+    name = problem.extra.get(effect)
+    if name is None or o_problem.extra.get(effect) != name:
+        return None
+    value = float(selection["final"].params()[name])
+    low, high, _ = o_problem.extra_range(name)
+    if not low <= value <= high:
+        return {
+            "status": f"shares {name}; {value:.4g} is outside what {other} can test "
+            f"({low:.4g} to {high:.4g}): not checked",
+            "held_value": value,
+        }
+    base = o_selection["baseline"]
+    held = o_problem.fit((effect,), fixed={name: value})
+    dchi2 = float(held.chi2 - base.chi2)
+    within = dchi2 <= JOINT_CHI2_MAX
+    return {
+        "status": f"shares {name}: held at {value:.4g} there, chi-square "
+        f"{'+' if dchi2 >= 0 else ''}{dchi2:.2f} over its baseline, "
+        + ("within its noise" if within else "worse beyond its noise"),
+        "held_value": value,
+        "delta_chi2_held": dchi2,
+        "within_noise": within,
+    }
 
 
 def combined_verdict(verdicts) -> str:
@@ -352,6 +395,7 @@ def diagnose_dataset(
     rng = np.random.default_rng(seed)
     per_test: dict[str, dict] = {}
     skipped: dict[str, str] = {}  # tests the dataset has no recordings to diagnose
+    fitted: dict[str, tuple] = {}  # each diagnosed test's problem and selection
     if "drop" in wanted:
         obs = load_drop(dataset)
         report(f"drop test: {obs.source}")
@@ -362,6 +406,7 @@ def diagnose_dataset(
             grids[drop_model.STIFFNESS.id] = rig.grid(drop_model.STIFFNESS, heights, obs.camera)
         problem = drop_diag.Problem(obs, grids, rng, bootstrap)
         selection = drop_diag.select(problem, report)
+        fitted["drop"] = (problem, selection)
         confirmation = confirm(problem, rig, selection, report)
         plot = residual_plot(problem, selection, out_dir / "residuals.png")
         per_test["drop"] = _test_result(problem, selection, confirmation, plot, {})
@@ -371,6 +416,7 @@ def diagnose_dataset(
         )
         if problem is not None:
             selection = drop_diag.select(problem, report)
+            fitted["guide"] = (problem, selection)
             confirmation = guide_diag.confirm(problem, rig, selection, report)
             plot = residual_plot(problem, selection, out_dir / "residuals-guide.png")
             per_test["guide"] = _test_result(problem, selection, confirmation, plot, {})
@@ -383,6 +429,7 @@ def diagnose_dataset(
         else:
             problem.notes = (incline_diag.FACE_NOTE[0].upper() + incline_diag.FACE_NOTE[1:] + ".",)
             selection = drop_diag.select(problem, report)
+            fitted["incline"] = (problem, selection)
             plot = residual_plot(problem, selection, out_dir / "residuals-incline.png")
             per_test["incline"] = _test_result(problem, selection, None, plot, {})
     if "hopper" in wanted:
@@ -393,6 +440,7 @@ def diagnose_dataset(
             skipped["hopper"] = _no_recordings(dataset, "hopper", tests)
         else:
             selection = drop_diag.select(problem, report)
+            fitted["hopper"] = (problem, selection)
             confirmation = hopper_diag.confirm(problem, rig, selection, report)
             plot = residual_plot(problem, selection, out_dir / "residuals-hopper.png")
             surface = problem.grids[hopper_diag.GAIN.id]
@@ -406,7 +454,7 @@ def diagnose_dataset(
                 }
             }
             per_test["hopper"] = _test_result(problem, selection, confirmation, plot, extra)
-    joint = joint_check(per_test)
+    joint = joint_check(per_test, fitted)
     verdict = combined_verdict([r["verdict"] for r in per_test.values()])
     text = " ".join(r["statement"] for r in per_test.values())
     if skipped:
