@@ -107,14 +107,18 @@ def test_cli_list_effects(cli):
     assert result.output == catalogue_text()
 
 
-def test_cli_diagnose_refuses_an_unknown_test_in_one_line(cli, tmp_path):
+@pytest.mark.parametrize(
+    "test,needle",
+    [("pile", "no test 'pile'"), ("repose", "the angle of repose is not diagnosed: its angle")],
+)
+def test_cli_diagnose_refuses_a_test_it_does_not_diagnose_in_one_line(cli, tmp_path, test, needle):
     result = CliRunner().invoke(
-        cli, ["diagnose", "dutch15", "--tests", "repose", "--out", str(tmp_path)]
+        cli, ["diagnose", "dutch15", "--tests", test, "--out", str(tmp_path)]
     )
     assert result.exit_code == 2
     lines = result.output.strip().splitlines()
     assert len(lines) == 1
-    assert "no test 'repose'" in lines[0]
+    assert needle in lines[0]
 
 
 @pytest.mark.parametrize(

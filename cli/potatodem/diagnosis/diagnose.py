@@ -352,6 +352,14 @@ def _test_result(problem, selection, confirmation, plot: Path, extra: dict) -> d
     }
 
 
+# why the angle of repose is not diagnosed (measured: benchmarks/repose_sensitivity.py)
+REPOSE_REASON = (
+    "its angle is the target the inter-tuber friction is calibrated to, and the bulk "
+    "effect it could reveal beyond that, cohesion between cut faces, moved the angle of "
+    "quick-fidelity piles by less than their pile-to-pile scatter at the catalogue's upper "
+    "bound (benchmarks/repose_sensitivity.py)"
+)
+
 # the recordings a test's diagnosis needs: (dataset key, what they are)
 NEEDS = {
     "incline": ("tests.incline.trials", "per-trial onset angles"),
@@ -388,6 +396,8 @@ def diagnose_dataset(
 
     started = time.perf_counter()
     wanted = tuple(tests) if tests else TESTS
+    if "repose" in wanted:
+        raise PotatodemError(f"diagnose: the angle of repose is not diagnosed: {REPOSE_REASON}")
     unknown = [t for t in wanted if t not in TESTS]
     if unknown:
         raise PotatodemError(f"diagnose: no test {unknown[0]!r} (tests: {', '.join(TESTS)})")
@@ -454,6 +464,8 @@ def diagnose_dataset(
                 }
             }
             per_test["hopper"] = _test_result(problem, selection, confirmation, plot, extra)
+    if not tests and "repose" in dataset.recordings:
+        skipped["repose"] = REPOSE_REASON
     joint = joint_check(per_test, fitted)
     verdict = combined_verdict([r["verdict"] for r in per_test.values()])
     text = " ".join(r["statement"] for r in per_test.values())
