@@ -14,6 +14,23 @@ standard errors. Asserts nothing.
 
     python benchmarks/repose_sensitivity.py
     python benchmarks/repose_sensitivity.py --cohesion 3e4 1e5 --piles 8 --workers 2
+
+Measured on the 2-core VM, quick (the study's cylinder, a quarter of it between mirror
+planes, 250 clumps standing for 1000), at the demo's confirmed point (X5 0.500, X6 0.092),
+8 piles per arm, 506 s wall for 19 new piles (5 baseline piles reused from the demo's
+confirmation), LIGGGHTS 3.8.0:
+
+    arm                            piles   angle    sd            shift
+    baseline                        8/8    25.89  2.55   +0.00 +-  1.27
+    flesh cohesion 100000 J/m3      8/8    24.29  1.92   -1.61 +-  1.13
+    X5 + 0.1                        8/8    23.24  3.11   -2.65 +-  1.42
+
+Neither shift is resolved at two standard errors, not even the friction step's (the slope
+d angle / d X5 = -26 +- 14 deg is not resolved, so no hiding change is given): a pile
+scatters by 2.6 deg, and ten piles per arm would show a shift of 2.3 deg at best. Flesh-only
+cohesion at the catalogue's upper bound (Bond number about 0.6 on a resting flesh contact)
+moves the angle by less than one pile's scatter: cut faces are a small share of a pile's
+contacts. The angle of repose cannot diagnose it at this fidelity.
 """
 
 from __future__ import annotations
@@ -94,22 +111,23 @@ def main(argv=None) -> int:
         return ok, float(ok.mean()), float(ok.std(ddof=1)) if ok.size > 1 else float("nan")
 
     base, m0, s0 = stats(arms[0][1])
-    _, m_f, _ = stats(arms[-1][1])
+    raised_ok, m_f, s_f = stats(arms[-1][1])
     slope = (m_f - m0) / args.friction_step  # deg per unit X5
+    slope_se = math.sqrt(s0 * s0 / base.size + s_f * s_f / raised_ok.size) / args.friction_step
+    resolved = abs(slope) > 2.0 * slope_se  # else the hiding change is not given
     print(
         f"\nrepose sensitivity, {args.dataset} at {preset.name} "
         f"({rig.geometry.describe(rig.mix)}), X5 {values['X5']:.3f} ({sources['X5']}); "
-        f"{args.piles} piles per arm, {wall:.0f} s wall; d angle / d X5 = {slope:.1f} deg"
+        f"{args.piles} piles per arm, {wall:.0f} s wall; d angle / d X5 = {slope:.1f} +- "
+        f"{slope_se:.1f} deg" + ("" if resolved else " (not resolved at two standard errors)")
     )
     print(f"{'arm':<30} {'piles':>5} {'angle':>7} {'sd':>5} {'shift':>16} {'X5 hiding it':>13}")
     for name, a in arms:
         ok, m, s = stats(a)
         se = math.sqrt(s * s / ok.size + s0 * s0 / base.size)
-        hide = (m - m0) / slope if slope else float("nan")
-        print(
-            f"{name:<30} {ok.size:>2}/{a.size:<2} {m:7.2f} {s:5.2f} "
-            f"{m - m0:+7.2f} +- {se:5.2f} {hide:+13.3f}"
-        )
+        hide = f"{(m - m0) / slope:+13.3f}" if resolved else f"{'-':>13}"
+        row = f"{name:<30} {ok.size:>2}/{a.size:<2} {m:7.2f} {s:5.2f} {m - m0:+7.2f} +- {se:5.2f}"
+        print(f"{row} {hide}")
     print(
         f"ten piles per arm show a shift of {2 * s0 * math.sqrt(2 / 10):.1f} deg at two "
         "standard errors (the baseline's pile-to-pile sd)"
