@@ -159,6 +159,7 @@ def test_a_cut_face_friction_under_a_free_gain_is_not_testable():
     why = problem.applicable()
     assert "measured amplitude table" in why["cut-face-contact"]
     assert "measured amplitude table" in why["specimen-mass-size"]
+    assert "measured amplitude table" in why["cut-face-cohesion"]
 
 
 def test_a_lag_under_a_free_gain_is_not_claimed():

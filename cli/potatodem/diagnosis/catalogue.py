@@ -701,6 +701,7 @@ REFITTED: dict[str, tuple[str, ...]] = {
     "session-drift": ("drop", "guide", "incline", "hopper"),
     "excitation-amplitude": ("hopper",),
     "excitation-phase-lag": ("hopper",),
+    "cut-face-cohesion": ("hopper",),
 }
 
 

@@ -34,6 +34,7 @@ def _param_text(name: str, p: dict) -> str:
         "phase_lag_deg": "torsion phase lag (deg)",
         "amplitude_drift": "amplitude drift per hour",
         "size_spread": "extra relative size spread",
+        "cohesion_energy_density": "cut-face cohesion energy density (J/m3)",
     }.get(name, name)
 
     def f(v):

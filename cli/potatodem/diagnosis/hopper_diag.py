@@ -28,7 +28,9 @@ Candidates:
 * ``cut-face-contact``: the cut faces' friction against the steel bowl is
   ``flesh_friction_ratio`` times the skin's (the incline's parameter);
 * ``specimen-mass-size``: the bulk sample's sizes spread by ``size_spread`` (relative sd)
-  beyond the shape library's measured spread.
+  beyond the shape library's measured spread;
+* ``cut-face-cohesion``: simplified JKR cohesion between cut-face spheres,
+  ``cohesion_energy_density`` (J/m3).
 
 An accepted effect is confirmed by direct LIGGGHTS runs at its fitted value at every
 recorded voltage. The held-out score pools three folds (every third trial in turn).
@@ -78,12 +80,13 @@ LAG_SEEDS = 2
 LAG_SCALE_DEG = 30.0  # the surface's lag variable is lag / 30 deg
 # the surface's deck variables besides ln z0: each with its run key, off value and scale
 # (the surface's variable is (value - off) / scale), and its design levels besides off. The
-# cut-face friction (the flesh-steel friction over the skin's, the incline's parameter) and
-# the bulk size spread span their catalogue ranges.
+# cut-face friction (the flesh-steel friction over the skin's, the incline's parameter), the
+# bulk size spread and the cut faces' cohesion span their catalogue ranges.
 DECK = {
     "phase_lag_deg": ("lag_deg", 0.0, LAG_SCALE_DEG, LAG_DESIGN_DEG),
     "flesh_friction_ratio": ("flesh_friction_ratio", 1.0, 0.25, (0.7, 1.3, 1.6)),
     "size_spread": ("size_spread", 0.0, 0.15, (0.15, 0.3)),
+    "cohesion_energy_density": ("cohesion_j_m3", 0.0, 5e4, (3e4, 1e5)),
 }
 # a measured amplitude table's scale is known to this relative sd unless the dataset says
 # (tests.hopper.amplitude_accuracy): an accelerometer's calibration (assumed)
@@ -234,11 +237,12 @@ class HopperRigDiag:
 
     def spec(self, z0_m, deck, seed, n_tubers, limit_s, label=None):
         """The run at ``z0_m`` and ``deck`` (a lag in degrees, or the deck variables by
-        name: the lag, the cut-face friction ratio against steel, the size spread)."""
+        name: the lag, the cut-face friction ratio against steel, the size spread, the
+        cut faces' cohesion)."""
         from potatodem.experiments import hopper
 
         values = deck_values(deck)
-        lag, ratio, spread = (values[n] for n in DECK)
+        lag, ratio, spread, cohesion = (values[n] for n in DECK)
         card = self.card
         if ratio != 1.0:
             skin = card.pair("friction", "potato", "steel")
@@ -263,6 +267,7 @@ class HopperRigDiag:
             phi0_deg=phi0,
             bounding_radius_m=mix.max_bounding_radius_m(),
             phase_lag_deg=lag,
+            cohesion_flesh_j_m3=cohesion,
         )
 
     def mix(self, size_spread: float = 0.0):
@@ -501,6 +506,7 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
         "session-drift",
         "cut-face-contact",
         "specimen-mass-size",
+        "cut-face-cohesion",
     )
     contact: dict = {}
     extra = {
@@ -509,6 +515,7 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
         "session-drift": "amplitude_drift",
         "cut-face-contact": "flesh_friction_ratio",
         "specimen-mass-size": "size_spread",
+        "cut-face-cohesion": "cohesion_energy_density",
     }
     affects = {e: ("half", "discharge") for e in extra}
     covariates = (
@@ -683,6 +690,7 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
             else "needs each trial's time in the session (elapsed_min)",
             "cut-face-contact": deck("flesh_friction_ratio", "a cut-face friction's change"),
             "specimen-mass-size": deck("size_spread", "a size spread's change"),
+            "cut-face-cohesion": deck("cohesion_energy_density", "a cohesion's slowing"),
         }
 
     def heldout_error(self, data, pred, test, groups) -> float:
@@ -701,7 +709,7 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
 
 def hopper_problem(dataset, preset, store, workers, rng, bootstrap, report):
     """The hopper's problem and rig, or (None, None) without ``tests.hopper.trials``. The
-    deck variables' designs (lag, cut-face friction, size spread) are run only with a
+    deck variables' designs (lag, cut-face friction, size spread, cohesion) are run only with a
     measured amplitude table (else they are not testable: :meth:`HopperProblem.applicable`)."""
     obs = load_hopper(dataset)
     if obs is None:

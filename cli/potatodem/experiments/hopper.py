@@ -249,6 +249,7 @@ def hopper_spec(
     trace_every_s: float | None = None,
     bounding_radius_m: float | None = None,
     phase_lag_deg: float = 0.0,
+    cohesion_flesh_j_m3: float = 0.0,
 ) -> RunSpec:
     """The hopper run: ``n_clumps`` of ``mix`` loaded, settled, vibrated at vertical
     amplitude ``z0_m`` (and torsional ``phi0_deg``, default from the springs) for at most
@@ -257,7 +258,9 @@ def hopper_spec(
     ``trace_every_s``: also write every body's centre this often; ``bounding_radius_m``:
     the mix's largest bounding radius when the caller has it (a Monte Carlo estimate);
     ``phase_lag_deg``: the torsion lags the vertical motion by this angle,
-    phi(t) = phi0 sin(2 pi f t - lag) (``vibrot``; the deck is unchanged at 0)."""
+    phi(t) = phi0 sin(2 pi f t - lag) (``vibrot``; the deck is unchanged at 0);
+    ``cohesion_flesh_j_m3`` > 0: simplified JKR cohesion (``cohesion sjkr``) between
+    cut-face spheres only (the diagnosis catalogue's cut-face-cohesion; unchanged at 0)."""
     if n_clumps < 1:
         raise PotatodemError("a hopper test needs at least one tuber")
     check_range("vertical amplitude z0 (mm)", z0_m * 1e3, 0.0, 5.0)
@@ -368,6 +371,10 @@ def hopper_spec(
         "vibrate_max_s": (vibrate_rounds + 1) * window_steps * dt,
         "passed_threshold": n_clumps - COUNT_TOLERANCE,
     }
+    if cohesion_flesh_j_m3:
+        context["cohesion_flesh_j_m3"] = check_range(
+            "flesh cohesion energy density (J/m3)", cohesion_flesh_j_m3, 0.0, 1e7
+        )
     deck = engine.render("hopper.in.j2", context)
     manifest = {
         "rig": asdict(rig),
@@ -406,6 +413,7 @@ def hopper_spec(
             "z0_mm": z0_m * 1e3,
             "phi0_deg": phi0_deg,
             **({"phase_lag_deg": float(phase_lag_deg)} if phase_lag_deg else {}),
+            **({"cohesion_flesh_j_m3": float(cohesion_flesh_j_m3)} if cohesion_flesh_j_m3 else {}),
             "gamma": acceleration_ratio(z0_m, rig.frequency_hz),
             "time_step_s": dt,
             "vibrate_max_s": context["vibrate_max_s"],
