@@ -370,3 +370,30 @@ def test_half_times_given_twice_is_refused(tmp_path):
     counts = [line for i in range(1, 9) for line in _counts(i, 10.0 + i / 10)]
     with pytest.raises(DatasetError, match="give one of the two"):
         hopper_diag.load_hopper(_write_trials(tmp_path, GOOD, counts))
+
+
+def test_each_deck_variable_reaches_the_deck_and_off_leaves_it_unchanged(tmp_path):
+    from potatodem.campaign import RunStore
+    from potatodem.datasets import load_dataset
+    from potatodem.presets import get_preset
+
+    rig = hopper_diag.HopperRigDiag(
+        load_dataset("dutch15"), get_preset("smoke"), RunStore(tmp_path)
+    )
+    plain = rig.spec(0.3e-3, 0.0, 0, 8, 60.0)
+    assert rig.spec(0.3e-3, hopper_diag.deck_values(), 0, 8, 60.0).key() == plain.key()
+    skin = rig.card.pair("friction", "potato", "steel")
+    changed = {
+        "phase_lag_deg": (25.0, "mesh bowl vibrot"),
+        "flesh_friction_ratio": (1.3, f"0.445 {skin * 1.3!r} 0.453 {skin * 1.3!r}"),
+        "size_spread": (0.3, None),
+        "cohesion_energy_density": (3e4, "cohesion sjkr"),
+    }
+    for name, (value, needle) in changed.items():
+        spec = rig.spec(0.3e-3, {name: value}, 0, 8, 60.0)
+        assert spec.key() != plain.key(), name
+        if needle:
+            assert needle in spec.deck and needle not in plain.deck, name
+    # the spread changes the clumps' sizes, not the deck's text
+    spread = rig.spec(0.3e-3, {"size_spread": 0.3}, 0, 8, 60.0)
+    assert spread.inputs != plain.inputs
