@@ -554,8 +554,9 @@ CATALOGUE: tuple[Effect, ...] = (
             "tangential history cohesion sjkr rolling_friction cdt`, with the cohesion "
             "energy density only between flesh spheres (type 3): `fix coh all "
             "property/global cohesionEnergyDensity peratomtypepair 3 0 0 0 0 0 0 0 0 K`. "
-            "The clumps must carry their flesh spheres' type (`spheres_different_types` "
-            "in `fix particletemplate/multisphere`). Reported also as a Bond number: the "
+            "The clumps' cut-face spheres carry the flesh type: the decks set it after "
+            "insertion (`set group flesh type 3`; LIGGGHTS 3.8.0 ignores a template's "
+            "`spheres_different_types`). Reported also as a Bond number: the "
             "cohesive force at a resting contact over a tuber's weight."
         ),
         parameters=(
