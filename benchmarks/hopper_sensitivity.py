@@ -1,5 +1,6 @@
-"""How much the hopper's two diagnosed times move under physics the hopper diagnosis does
-not refit: a cut-face friction against steel above the skin's (the incline's
+"""How much the hopper's two diagnosed times move under physics the hopper diagnosis
+refits only with a measured amplitude table: a cut-face friction against steel above the
+skin's (the incline's
 ``cut-face-contact``) and a bulk sample's size spread beyond the measured specimens'
 (``specimen-mass-size``'s ``size_spread``), against the design's own run-to-run scatter
 and the amplitude gain that would absorb the shift.
