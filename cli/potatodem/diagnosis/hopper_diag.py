@@ -70,14 +70,16 @@ NOISE_COVARIATES = ("hours",)
 # the amplitude design: this far below the lowest and above the highest recorded z0
 Z0_MARGIN = (0.80, 1.25)
 Z0_LEVELS = 6
-BASE_SEEDS = 4  # replicate runs per amplitude at no lag
+BASE_SEEDS = 4  # replicate runs per amplitude with every deck variable off
 # the lag candidate's extra runs (besides 0): a lagging torsion only (a leading one is not
 # refitted); at the smoke fidelity 20 deg slows the flow by a few per cent, 40 deg doubles
 # the times
 LAG_DESIGN_DEG = (10.0, 25.0, 40.0)
-LAG_Z0_LEVELS = 4
-LAG_SEEDS = 2
 LAG_SCALE_DEG = 30.0  # the surface's lag variable is lag / 30 deg
+# every deck variable's level runs at this many amplitudes over the design's range, with
+# this many seeds each
+DECK_Z0_LEVELS = 4
+DECK_SEEDS = 2
 # the surface's deck variables besides ln z0: each with its run key, off value and scale
 # (the surface's variable is (value - off) / scale), and its design levels besides off. The
 # cut-face friction (the flesh-steel friction over the skin's, the incline's parameter), the
@@ -312,8 +314,8 @@ class HopperRigDiag:
             points += [
                 (float(z), {**off, name: float(level)}, GRID_SEED + s)
                 for level in DECK[name][3]
-                for z in np.geomspace(z_lo, z_hi, LAG_Z0_LEVELS)
-                for s in range(LAG_SEEDS)
+                for z in np.geomspace(z_lo, z_hi, DECK_Z0_LEVELS)
+                for s in range(DECK_SEEDS)
             ]
         return points
 
