@@ -233,6 +233,7 @@ class HopperRigDiag:
         self.campaign = HopperCampaign.build(dataset, preset, protocol)
         self.card = self.campaign.card()
         self._mixes: dict = {}
+        self._bounding: dict[float, float] = {}
 
     def table_z0_m(self, voltage) -> np.ndarray:
         return np.array([self.campaign.amplitudes.z0_m(v) for v in np.atleast_1d(voltage)])
@@ -267,10 +268,17 @@ class HopperRigDiag:
             label or f"hopper diagnosis z0 {z0_m * 1e3:.4f} mm lag {lag:g}{changed} seed {seed}",
             seed=int(seed),
             phi0_deg=phi0,
-            bounding_radius_m=mix.max_bounding_radius_m(),
+            bounding_radius_m=self.bounding_radius_m(spread),
             phase_lag_deg=lag,
             cohesion_flesh_j_m3=cohesion,
         )
+
+    def bounding_radius_m(self, size_spread: float = 0.0) -> float:
+        """The largest bounding radius of :meth:`mix` (a Monte Carlo estimate, a third of a
+        second each: computed once per mix)."""
+        if size_spread not in self._bounding:
+            self._bounding[size_spread] = self.mix(size_spread).max_bounding_radius_m()
+        return self._bounding[size_spread]
 
     def mix(self, size_spread: float = 0.0):
         """The dataset's hopper mix, with ``size_spread`` added in quadrature to every
