@@ -19,10 +19,18 @@ if str(TESTS_DIR) not in sys.path:
     sys.path.insert(0, str(TESTS_DIR))
 
 
+# the slowest test files, slowest first: collected first, so that pytest-xdist's per-file
+# scheduling (make test) starts them at once and keeps every worker busy to the end
+SLOW_FIRST = ("test_diagnosis_liggghts.py", "test_diagnosis_hopper.py")
+
+
 def pytest_collection_modifyitems(config, items):
-    """Tests marked ``liggghts`` fail loudly where the binary is missing: a smoke test that
-    silently skipped would let a broken install pass. Set POTATODEM_SKIP_LIGGGHTS=1 to run
-    only the pure-Python tests on a machine without LIGGGHTS."""
+    """The slowest files first (:data:`SLOW_FIRST`; each file's own order kept). Tests marked
+    ``liggghts`` fail loudly where the binary is missing: a smoke test that silently skipped
+    would let a broken install pass. Set POTATODEM_SKIP_LIGGGHTS=1 to run only the
+    pure-Python tests on a machine without LIGGGHTS."""
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
     if os.environ.get("POTATODEM_SKIP_LIGGGHTS") != "1":
         return
     if shutil.which(os.environ.get("POTATODEM_LIGGGHTS", "liggghts")):
