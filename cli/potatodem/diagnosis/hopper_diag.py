@@ -13,7 +13,8 @@ the session taken out first.
 Model: the hopper deck of the validation (the dataset's bowl, mix and springs at the
 preset's fidelity) loaded with the recorded number of tubers and run in LIGGGHTS over a
 design of vertical amplitudes z0 (and, with a measured amplitude table, of the deck
-variables the candidates change: torsion lags, cut-face friction ratios, size spreads),
+variables the candidates change: torsion lags, cut-face friction ratios, size spreads,
+cut-face cohesion),
 each point with replicate seeds. The times' logarithms are fitted by a quadratic surface
 in ln z0 and the deck variables: the surrogate, which averages the runs' own replicate
 scatter. The
@@ -124,8 +125,8 @@ def deck_values(values=None) -> dict[str, float]:
 @dataclass
 class FlowSurface:
     """ln time of each component as a quadratic in u = ln(z0 / z_ref) and each deck
-    variable the runs vary (:data:`DECK`: the lag, d = lag / 30°, the cut-face friction
-    and the size spread; each with its square and its product with u), fitted to replicate
+    variable the runs vary (:data:`DECK`: the lag, d = lag / 30°, the cut-face friction,
+    the size spread, the cohesion; each with its square and its product with u), fitted to replicate
     LIGGGHTS runs; ``gain_bounds`` keep the baseline's z0 inside the design at every
     recorded voltage.
 
