@@ -185,3 +185,9 @@ def card_from_dataset(dataset) -> MaterialCard:
         for a, b in pairs[prop]:
             card.with_pair(prop, a, b, pairs[prop][(a, b)])
     return card
+
+
+def flesh_cohesion(k_j_m3: float) -> float:
+    """The cut-face cohesion energy density of the contact partial's ``cohesion sjkr``
+    switch, range-checked (J/m3)."""
+    return check_range("flesh cohesion energy density (J/m3)", k_j_m3, 0.0, 1e7)

@@ -287,14 +287,9 @@ class HopperRigDiag:
         if not size_spread:
             return self.campaign.mix
         if size_spread not in self._mixes:
-            from dataclasses import replace
+            from potatodem.workflows.hopper import hopper_mix
 
-            from potatodem.shapes.mix import mix_from_dataset
-
-            preset = replace(self.preset, clump_spheres=self.preset.hopper_clump_spheres)
-            self._mixes[size_spread] = mix_from_dataset(
-                self.dataset, preset, extra_size_spread=size_spread
-            )
+            self._mixes[size_spread] = hopper_mix(self.dataset, self.preset, size_spread)
         return self._mixes[size_spread]
 
     def run(self, specs) -> list:

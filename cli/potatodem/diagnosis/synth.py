@@ -653,7 +653,7 @@ def generate_hopper(case: HopperCase, rig, out_dir: Path, seed: int, report):
         * (v / v_ref) ** (truth.get("amplitude_exponent", 1.0) - 1.0)
         * (1.0 + truth.get("amplitude_drift", 0.0) * (hours - hours.mean()))
     )
-    deck = hopper_diag.deck_values(truth)  # the lag, cut-face friction, size spread
+    deck = hopper_diag.deck_values(truth)  # lag, cut-face friction, spread, cohesion
     specs = [
         rig.spec(
             float(z),

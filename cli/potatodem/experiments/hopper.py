@@ -36,7 +36,7 @@ from potatodem import geometry as meshes
 from potatodem.campaign import RunSpec
 from potatodem.errors import EngineError, PotatodemError
 from potatodem.experiments.pile import _primes_from
-from potatodem.materials import ATOM_TYPES, MaterialCard, check_range
+from potatodem.materials import ATOM_TYPES, MaterialCard, check_range, flesh_cohesion
 from potatodem.presets import Preset
 from potatodem.shapes.mix import ClumpMix
 
@@ -372,9 +372,7 @@ def hopper_spec(
         "passed_threshold": n_clumps - COUNT_TOLERANCE,
     }
     if cohesion_flesh_j_m3:
-        context["cohesion_flesh_j_m3"] = check_range(
-            "flesh cohesion energy density (J/m3)", cohesion_flesh_j_m3, 0.0, 1e7
-        )
+        context["cohesion_flesh_j_m3"] = flesh_cohesion(cohesion_flesh_j_m3)
     deck = engine.render("hopper.in.j2", context)
     manifest = {
         "rig": asdict(rig),

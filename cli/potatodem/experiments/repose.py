@@ -30,7 +30,7 @@ from potatodem.campaign import RunSpec
 from potatodem.errors import EngineError, PotatodemError
 from potatodem.experiments.pile import _primes_from
 from potatodem.experiments.repose_angle import pile_angle
-from potatodem.materials import ATOM_TYPES, MaterialCard, check_range
+from potatodem.materials import ATOM_TYPES, MaterialCard, check_range, flesh_cohesion
 from potatodem.presets import Preset
 from potatodem.shapes.mix import ClumpMix
 
@@ -243,7 +243,7 @@ def repose_spec(
     context["box"].append(max(g.height_m + max_lift, fill_zhi) + 0.02)
     extra = {}
     if cohesion_flesh_j_m3:
-        k = check_range("flesh cohesion energy density (J/m3)", cohesion_flesh_j_m3, 0.0, 1e7)
+        k = flesh_cohesion(cohesion_flesh_j_m3)
         context["cohesion_flesh_j_m3"] = k
         extra["cohesion_flesh_j_m3"] = k
     deck = engine.render("repose.in.j2", context)

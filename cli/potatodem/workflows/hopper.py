@@ -355,9 +355,14 @@ def _measured_from_curves(rec, window) -> dict:
 # -- the campaign -----------------------------------------------------------------------------
 
 
-def hopper_mix(dataset, preset: Preset) -> ClumpMix:
-    """The dataset's clump mix at the hopper's resolution (``hopper_clump_spheres``)."""
-    return mix_from_dataset(dataset, replace(preset, clump_spheres=preset.hopper_clump_spheres))
+def hopper_mix(dataset, preset: Preset, extra_size_spread: float = 0.0) -> ClumpMix:
+    """The dataset's clump mix at the hopper's resolution (``hopper_clump_spheres``);
+    ``extra_size_spread`` is added in quadrature to every subtype's measured size sd."""
+    return mix_from_dataset(
+        dataset,
+        replace(preset, clump_spheres=preset.hopper_clump_spheres),
+        extra_size_spread=extra_size_spread,
+    )
 
 
 @dataclass
