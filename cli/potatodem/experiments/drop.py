@@ -26,6 +26,9 @@ GRAVITY_M_S2 = 9.81
 PLATE_SIZE_M = 0.4
 PLATE_MESH = "plate_400mm.stl"  # geometry.plate(PLATE_SIZE_M, PLATE_SIZE_M), shipped
 RELEASE_TOLERANCE_M = 0.0002  # slack of the insertion slab around the bounding sphere
+# the box reaches this far below the plate, or further when the insertion slab does
+BOX_FLOOR_M = -0.02
+BOX_MARGIN_M = 0.005
 EXTRACTOR = "drop/1"
 BOUNCES_EXTRACTOR = "drop-bounces/1"
 SEEDS = {"seed_template": 15485863, "seed_distribution": 15485867, "seed_insert": 32452843}
@@ -104,7 +107,9 @@ def drop_spec(
             PLATE_SIZE_M / 2 + 0.05,
             -PLATE_SIZE_M / 2 - 0.05,
             PLATE_SIZE_M / 2 + 0.05,
-            -0.02,
+            # the insertion slab is the bounding sphere's: for a low release of a long
+            # piece it reaches below the plate, and the box must hold it
+            min(BOX_FLOOR_M, centre_z - half - BOX_MARGIN_M),
             top,
         ],
         "n_types": len(ATOM_TYPES),

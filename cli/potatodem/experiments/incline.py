@@ -54,6 +54,9 @@ RELEASE_GAP_M = 2 * RELEASE_TOLERANCE_M
 # the clump's centre lands anywhere within this of the origin (the plate has no edges);
 # LIGGGHTS refuses an insertion region of too small a volume
 INSERT_SPREAD_M = 0.01
+# the box reaches this far below the plate, or further when the insertion slab does
+BOX_FLOOR_M = -0.01
+BOX_MARGIN_M = 0.005
 # decay time of the viscous drag applied while the clump settles (removed before the tilt)
 SETTLE_DAMPING_TIME_S = 0.01
 # how often the deck checks the onset rule to end the run; the onset itself is read from
@@ -230,7 +233,16 @@ def incline_spec(
     side = half + INSERT_SPREAD_M
     reach = side + 0.05
     context = {
-        "box": [-reach, reach, -reach, reach, -0.01, centre_z + 2 * half + 0.02],
+        # the insertion slab is the bounding sphere's: for a flat piece or one resting on a
+        # cut face it reaches below the plate, and the box must hold it
+        "box": [
+            -reach,
+            reach,
+            -reach,
+            reach,
+            min(BOX_FLOOR_M, centre_z - half - BOX_MARGIN_M),
+            centre_z + 2 * half + 0.02,
+        ],
         "n_types": len(ATOM_TYPES),
         "neighbor_skin_m": 0.003,
         **card.deck_context(),

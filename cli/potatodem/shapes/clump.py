@@ -9,7 +9,7 @@ tuber; the volume and inertia errors are reported, not hidden.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import sparse
@@ -26,13 +26,22 @@ class Clump:
     """Spheres of a clump in the solid's frame (metres).
 
     ``faces[i]`` is ``"cut"`` when sphere ``i`` touches a cut plane (it forms a cut face)
-    and ``"skin"`` otherwise.
+    and ``"skin"`` otherwise. ``frame`` is the rotation from the solid's canonical frame to
+    the frame of ``centres_m`` (identity for a clump as built; see :meth:`rotated`).
     """
 
     centres_m: np.ndarray
     radii_m: np.ndarray
     faces: tuple[str, ...]
     solid: CutSolid
+    frame: np.ndarray | None = field(default=None, repr=False)
+
+    def rotated(self, rotation: np.ndarray) -> Clump:
+        """The same clump turned by the 3 x 3 rotation matrix ``rotation`` about the frame
+        origin (the solid's centre): sphere centres and the frame turn, radii and faces stay."""
+        rotation = np.asarray(rotation, dtype=float)
+        frame = rotation if self.frame is None else rotation @ self.frame
+        return replace(self, centres_m=self.centres_m @ rotation.T, frame=frame)
 
     @property
     def n_spheres(self) -> int:
@@ -56,6 +65,8 @@ class Clump:
         volume and inertia errors can be stated.
         """
         a = np.asarray(self.solid.semi_axes_m)
+        if self.frame is not None:  # a turned solid stays inside its largest semi-axis
+            a = np.full(3, float(a.max()))
         lo = np.minimum(-a, (self.centres_m - self.radii_m[:, None]).min(axis=0))
         hi = np.maximum(a, (self.centres_m + self.radii_m[:, None]).max(axis=0))
         rng = np.random.default_rng(seed)
@@ -64,7 +75,7 @@ class Clump:
         out = {}
         for name, mask in (
             ("clump", self.union_contains(pts)),
-            ("solid", self.solid.contains(pts)),
+            ("solid", self.solid.contains(pts if self.frame is None else pts @ self.frame)),
         ):
             inside = pts[mask]
             volume = box * mask.mean()
