@@ -120,7 +120,9 @@ def test_material_card_values_and_what_is_assumed(dutch15):
     assert dutch15.is_assumed("material.steel.youngs_modulus_pa")
     assert dutch15.is_assumed("specimens.single_cut_normal.thickness_mm")
     assert not dutch15.is_assumed("material.potato.density_kg_m3")
-    assert dutch15.get("material.potato.nonexistent_mm", None) is None
+    assert dutch15.get("material.potato.density_sd_kg_m3", None) is None  # in the schema
+    with pytest.raises(PotatodemError, match="not in potatodem.schema"):
+        dutch15.get("material.potato.nonexistent_mm", None)
 
 
 def test_recordings_carry_their_provenance_notes(dutch15):
@@ -331,10 +333,25 @@ def test_an_assumption_about_nothing_is_refused(copy_of_dutch15):
     assert caught.value.line == line_of(toml, '"material.steel.poisson" =')
 
 
-def test_a_missing_required_key_names_dataset_toml_and_the_key(dutch15):
-    with pytest.raises(DatasetError, match="missing required key 'material.potato.mass_kg'") as e:
-        dutch15.get("material.potato.mass_kg")
+def test_a_missing_required_key_names_dataset_toml_and_the_key(copy_of_dutch15):
+    toml = copy_of_dutch15 / "dataset.toml"
+    replace_in(toml, "angle_resolution_deg = 0.1 ", "# angle_resolution_deg = 0.1 ")
+    replace_in(
+        toml, '"tests.incline.angle_resolution_deg" =', '# "tests.incline.angle_resolution_deg" ='
+    )
+    dataset = load_dataset(copy_of_dutch15)
+    key = "tests.incline.angle_resolution_deg"
+    with pytest.raises(DatasetError, match=f"missing required key '{key}'") as e:
+        dataset.get(key)
     assert e.value.path.name == "dataset.toml"
+    assert e.value.line == line_of(toml, "[tests.incline]")
+
+
+def test_a_missing_key_with_a_schema_default_gives_the_default(dutch15):
+    assert dutch15.get("tests.drop.rotation") == "free"
+    assert dutch15.get("tests.incline.rotation") == "locked"
+    assert dutch15.get("tests.drop.tracked_point") == "centroid"
+    assert dutch15.get("tests.drop.rotation", "locked") == "locked"  # the caller's default
 
 
 def test_asking_for_a_test_without_recording_is_an_error(dutch15):

@@ -10,12 +10,19 @@ recording comes in one of two grains:
 Columns listed in ``optional_columns`` of the test's ``[tests.<test>]`` table may have empty
 cells (a measurement made on a few rows only, e.g. water displacement on 10 of 100 tubers).
 
+Every key of ``dataset.toml`` is checked against :mod:`potatodem.schema` (unknown keys, wrong
+types, values out of range), and every recording against what a measurement can be (heights
+above the plate, a rebound below its release, onset angles within 0-90 degrees).
+
 Every problem found is a :class:`DatasetError` naming the file, the 1-based line in that file
 (comment and header lines counted, so the user can open the file there) and the column or key.
+What is possible but suspect (pendulum rises above what momentum allows) is a warning, kept in
+:attr:`Dataset.warnings`.
 """
 
 from __future__ import annotations
 
+import copy
 import csv
 import math
 import re
@@ -26,7 +33,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from potatodem import resources
+from potatodem import resources, schema
 from potatodem.errors import DatasetError
 from potatodem.shapes.library import SUBTYPES
 
@@ -54,24 +61,6 @@ MEAN_SUFFIX = "_mean"
 
 TEMPLATE_STATUS = "template"
 RECORDING_STATUSES = frozenset({"measured", TEMPLATE_STATUS})
-
-# Unit suffixes of numeric dataset.toml keys; values with these units must be > 0 ...
-POSITIVE_UNIT_SUFFIXES = (
-    "_mm",
-    "_m",
-    "_s",
-    "_mm_s",
-    "_m_s",
-    "_kg",
-    "_kg_s",
-    "_kg_m3",
-    "_pa",
-    "_hz",
-    "_fps",
-    "_v",
-)
-# ... and these have their own closed ranges.
-BOUNDED_UNIT_SUFFIXES = {"_pct": (0.0, 100.0), "_deg": (0.0, 180.0)}
 
 _MISSING = ...
 
@@ -242,6 +231,8 @@ def read_recording(path: Path, test: str, template: bool = False, optional_colum
         {name: _column_array(name, values) for name, values in columns.items()}, columns=header
     )
     has_mean = any(name.endswith(MEAN_SUFFIX) for name in header)
+    row_lines = tuple(line_number for line_number, _ in rows)
+    _check_physics(path, test, table, row_lines)
     return Recording(
         test=test,
         path=path,
@@ -249,8 +240,111 @@ def read_recording(path: Path, test: str, template: bool = False, optional_colum
         grain="summary" if has_mean else "replicate",
         notes=notes,
         header_line=header_line,
-        row_lines=tuple(line_number for line_number, _ in rows),
+        row_lines=row_lines,
     )
+
+
+HEIGHT_SUFFIX = "_height_mm"  # above the plate: > 0 (a rebound may be 0)
+RISE_SUFFIX = "_rise_mm"  # a pendulum rise: >= 0
+ANGLE_SUFFIX = "_deg"  # of a tilting-plane recording: an onset within 0-90 degrees
+
+
+def _value_base(name: str) -> str | None:
+    """The observable of a value column (bare or ``_mean``); None for sd and text columns."""
+    if name.endswith(SD_SUFFIX) or _is_text_column(name):
+        return None
+    return name[: -len(MEAN_SUFFIX)] if name.endswith(MEAN_SUFFIX) else name
+
+
+def _check_physics(path: Path, test: str, table: pd.DataFrame, row_lines) -> None:
+    """Refuse what no measurement can be: a height at or below the plate, a negative rise,
+    a rebound above its release, a tilting-plane angle outside 0-90 degrees."""
+
+    def values(column):
+        for i, value in enumerate(table[column]):
+            if isinstance(value, float) and math.isnan(value):
+                continue
+            yield row_lines[i], float(value)
+
+    for name in table.columns:
+        base = _value_base(name)
+        if base is None:
+            continue
+        if base.endswith(HEIGHT_SUFFIX):
+            rebound = base.startswith("rebound")
+            for line, value in values(name):
+                if value < 0 or (value == 0 and not rebound):
+                    what = "negative" if value < 0 else "zero"
+                    raise DatasetError(
+                        path,
+                        f"height {value:g} mm is {what}: heights are above the plate",
+                        line,
+                        name,
+                    )
+        elif base.endswith(RISE_SUFFIX):
+            for line, value in values(name):
+                if value < 0:
+                    raise DatasetError(path, f"rise {value:g} mm is negative", line, name)
+        elif base.endswith(ANGLE_SUFFIX) and test.startswith("incline"):
+            for line, value in values(name):
+                if not 0.0 <= value <= 90.0:
+                    raise DatasetError(
+                        path,
+                        f"angle {value:g} deg is outside 0-90 deg (a tilting plane's onset)",
+                        line,
+                        name,
+                    )
+    release = "release" + HEIGHT_SUFFIX
+    if release not in table.columns:
+        return
+    for name in ("rebound" + HEIGHT_SUFFIX, "rebound" + HEIGHT_SUFFIX + MEAN_SUFFIX):
+        if name not in table.columns:
+            continue
+        for i, (h0, hb) in enumerate(zip(table[release], table[name], strict=True)):
+            if float(hb) > float(h0):
+                raise DatasetError(
+                    path,
+                    f"rebound {float(hb):g} mm is above its release height {float(h0):g} mm "
+                    "(a restitution above 1)",
+                    row_lines[i],
+                    name,
+                )
+
+
+def _recording_warnings(recordings: dict[str, Recording]) -> list[str]:
+    """Possible but suspect recordings, one line each."""
+    warnings = []
+    rec = recordings.get("pendulum")
+    if rec is not None:
+        warnings += _pendulum_warnings(rec)
+    return warnings
+
+
+def _pendulum_warnings(rec: Recording) -> list[str]:
+    """Rises that break momentum for two equal frictionless spheres: with any restitution,
+    the striker keeps (1 - e)/2 and the target takes (1 + e)/2 of the impact speed, so
+    sqrt(H1) + sqrt(H2) = sqrt(H0) at most (means per release height)."""
+    table = rec.table
+    grain_suffix = MEAN_SUFFIX if rec.grain == "summary" else ""
+    columns = ["release_height_mm", "h1_rise_mm" + grain_suffix, "h2_rise_mm" + grain_suffix]
+    if not all(c in table.columns for c in columns):
+        return []
+    h0, h1, h2 = columns
+    out = []
+    for release, group in table.groupby(h0, sort=False):
+        m1, m2 = float(group[h1].mean()), float(group[h2].mean())
+        if not (math.isfinite(m1) and math.isfinite(m2)):
+            continue
+        total, limit = math.sqrt(m1) + math.sqrt(m2), math.sqrt(float(release))
+        if total > limit * (1 + 1e-9):
+            line = rec.row_lines[int(group.index[0])] if rec.row_lines else None
+            message = (
+                f"rises at {float(release):g} mm break momentum for two equal frictionless "
+                f"spheres: sqrt(H1) + sqrt(H2) = {total:.3f} > sqrt(H0) = {limit:.3f} "
+                f"(H1 {m1:g} mm, H2 {m2:g} mm: unequal masses?)"
+            )
+            out.append(str(DatasetError(rec.path, message, line, h2)))
+    return out
 
 
 def _check_header(path: Path, header: list[str], line: int) -> None:
@@ -364,6 +458,7 @@ class Dataset:
     recordings: dict[str, Recording]
     assumptions: dict[str, str]
     key_lines: dict[tuple[str, ...], int] = field(default_factory=dict, repr=False)
+    warnings: list[str] = field(default_factory=list)  # one line each: possible but suspect
 
     @property
     def toml_path(self) -> Path:
@@ -372,13 +467,18 @@ class Dataset:
     def get(self, dotted: str, default: Any = _MISSING) -> Any:
         """The ``dataset.toml`` value at ``dotted`` (e.g. ``"material.potato.density_kg_m3"``).
 
-        Without ``default`` a missing key is a :class:`DatasetError` naming the file and key.
+        ``dotted`` must be a key of :mod:`potatodem.schema` (else a :class:`PotatodemError`: a
+        programming error). A missing key gives ``default`` when one is passed, else the
+        schema's default, else a :class:`DatasetError` naming the file and key.
         """
+        key = schema.entry(dotted)
         found, value = _lookup(self.config, tuple(dotted.split(".")))
         if found:
             return value
         if default is not _MISSING:
             return default
+        if key.has_default:
+            return copy.deepcopy(key.default)
         raise DatasetError(
             self.toml_path,
             f"missing required key '{dotted}'",
@@ -446,9 +546,9 @@ def load_dataset(name_or_path: str | Path) -> Dataset:
         return DatasetError(toml_path, message, _nearest_line(key_lines, path))
 
     name = _check_dataset_table(config, fail)
-    for key_path, value in _leaves(config):
-        if key_path[0] != "assumptions":
-            _check_value(key_path, value, config, fail)
+    _check_keys(config, (), fail)
+    _check_ranges(config, fail)
+    _check_faces(config, fail)
     assumptions = _check_assumptions(config, fail)
     recordings = _load_recordings(root, config, fail)
     return Dataset(
@@ -458,6 +558,7 @@ def load_dataset(name_or_path: str | Path) -> Dataset:
         recordings=recordings,
         assumptions=assumptions,
         key_lines=key_lines,
+        warnings=_recording_warnings(recordings),
     )
 
 
@@ -505,66 +606,74 @@ def _check_dataset_table(config: dict, fail) -> str:
     return name
 
 
-def _leaves(node: Any, path: tuple[str, ...] = ()):
-    """(key path, value) of every non-table value; arrays of tables are walked into."""
-    if isinstance(node, dict):
-        for key, value in node.items():
-            yield from _leaves(value, path + (key,))
-    elif isinstance(node, list) and node and all(isinstance(item, dict) for item in node):
-        for item in node:
-            yield from _leaves(item, path)
-    else:
-        yield path, node
-
-
-def _numeric_rule(key: str) -> tuple[str, Any] | None:
-    """(description, predicate) a numeric key's values must satisfy; None for non-numeric keys."""
-    if key.endswith("poisson_ratio"):
-        return "in [0, 0.5)", lambda v: 0.0 <= v < 0.5
-    if "restitution" in key:
-        return "in (0, 1]", lambda v: 0.0 < v <= 1.0
-    if "friction" in key:
-        return ">= 0", lambda v: v >= 0.0
-    for suffix, (low, high) in BOUNDED_UNIT_SUFFIXES.items():
-        if key.endswith(suffix):
-            return f"in [{low:g}, {high:g}]", lambda v, lo=low, hi=high: lo <= v <= hi
-    if key.endswith(POSITIVE_UNIT_SUFFIXES):
-        return "> 0", lambda v: v > 0.0
-    return None
+def _check_keys(node: dict, path: tuple[str, ...], fail) -> None:
+    """Every key of the table ``node`` (at ``path``) against :mod:`potatodem.schema`."""
+    for name, value in node.items():
+        parts = path + (name,)
+        dotted = ".".join(parts)
+        key = schema.find(parts)
+        if key is None:
+            hint = schema.suggest(parts)
+            raise fail(
+                f"unknown key '{dotted}'" + (f" (did you mean '{hint}'?)" if hint else ""),
+                parts,
+            )
+        why = key.check(value)
+        if why:
+            raise fail(f"{dotted} {why}", parts)
+        if key.type == schema.TABLE and parts[0] != "assumptions":
+            _check_keys(value, parts, fail)
 
 
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def _check_value(key_path: tuple[str, ...], value: Any, config: dict, fail) -> None:
-    key = key_path[-1]
-    dotted = ".".join(key_path)
-    rule = _numeric_rule(key)
-    if rule is None:
-        return
-    description, predicate = rule
-    values = value if isinstance(value, list) else [value]
-    if isinstance(value, list) and not value:
-        raise fail(f"{dotted} is an empty list; expected numbers", key_path)
-    for item in values:
-        if not _is_number(item):
-            raise fail(f"{dotted} must be a number (or a list of numbers), got {item!r}", key_path)
-        if not math.isfinite(item):
-            raise fail(f"{dotted} must be a finite number, got {item!r}", key_path)
-        if not predicate(item):
-            raise fail(f"{dotted} must be {description}, got {item!r}", key_path)
-    if "_range" in key:
-        if len(values) != 2 or values[0] > values[1]:
-            raise fail(f"{dotted} must be [low, high] with low <= high, got {value!r}", key_path)
-        # A value beside its range (density_kg_m3 beside density_range_kg_m3) must lie in it.
-        sibling = key.replace("_range", "", 1)
-        found, centre = _lookup(config, key_path[:-1] + (sibling,))
-        if found and _is_number(centre) and not values[0] <= centre <= values[1]:
+def _check_ranges(config: dict, fail, node: Any = None, path: tuple[str, ...] = ()) -> None:
+    """A value beside its range (density_kg_m3 beside density_range_kg_m3) must lie in it."""
+    node = config if node is None else node
+    for name, value in node.items():
+        parts = path + (name,)
+        if isinstance(value, dict):
+            if parts[0] != "assumptions":
+                _check_ranges(config, fail, value, parts)
+            continue
+        if "_range" not in name or not isinstance(value, list) or len(value) != 2:
+            continue
+        sibling = parts[:-1] + (name.replace("_range", "", 1),)
+        found, centre = _lookup(config, sibling)
+        if found and _is_number(centre) and not value[0] <= centre <= value[1]:
             raise fail(
-                f"{'.'.join(key_path[:-1] + (sibling,))} = {centre!r} lies outside "
-                f"{dotted} = {value!r}",
-                key_path[:-1] + (sibling,),
+                f"{'.'.join(sibling)} = {centre!r} lies outside {'.'.join(parts)} = {value!r}",
+                sibling,
+            )
+    if not path:
+        window = _lookup(config, ("tests", "incline", "settle_window_s"))
+        limit = _lookup(config, ("tests", "incline", "settle_max_s"))
+        if window[0] and limit[0] and limit[1] < window[1]:
+            raise fail(
+                f"tests.incline.settle_max_s = {limit[1]!r} is shorter than "
+                f"tests.incline.settle_window_s = {window[1]!r}",
+                ("tests", "incline", "settle_max_s"),
+            )
+
+
+def _check_faces(config: dict, fail) -> None:
+    """A face_down of cut2 or cut3 needs a specimen with that many cuts."""
+    tests = config.get("tests", {})
+    for test in ("drop", "incline"):
+        table = tests.get(test, {})
+        face = table.get("face_down")
+        specimen = table.get("specimen")
+        if face is None or specimen not in SUBTYPES:
+            continue
+        faces = schema.faces_of(specimen)
+        if face not in faces:
+            cuts = SUBTYPES[specimen][0]
+            raise fail(
+                f"tests.{test}.face_down = {face!r}: the specimen {specimen} has {cuts} "
+                f"cut{'s' if cuts != 1 else ''}; allowed: {', '.join(faces)}",
+                ("tests", test, "face_down"),
             )
 
 
