@@ -183,7 +183,11 @@ def datasets_command():
 @main.command("check")
 @click.argument("dataset")
 def check_command(dataset):
-    """Validate DATASET (a bundled name or a directory) and list its recordings."""
+    """Validate DATASET (a bundled name or a directory) and list its recordings.
+
+    Also lists the protocol values no calculation uses (frame rates, string lengths, oven
+    settings) and prints each warning (possible but suspect recordings) on stderr."""
+    from potatodem import schema
     from potatodem.datasets import load_dataset
 
     ds = load_dataset(dataset)
@@ -193,10 +197,31 @@ def check_command(dataset):
         click.echo(
             f"  {test:18s} {rec.grain:9s} {len(rec.table):3d} rows  {status}  {rec.path.name}"
         )
+    protocol = [
+        (key, ds.get(key.path))
+        for key in schema.KEYS
+        if key.readers == ("cli",) and key.path.startswith("tests.") and _has(ds, key.path)
+    ]
+    if protocol:
+        click.echo("  protocol values (recorded; no calculation uses them):")
+        for key, value in protocol:
+            unit = f" {key.unit}" if key.unit else ""
+            click.echo(f"    {key.path} = {value}{unit}: {key.description}")
+    for warning in ds.warnings:
+        click.echo(f"warning: {warning}", err=True)
     if ds.assumptions:
         click.echo(f"  {len(ds.assumptions)} assumed values (not measured):")
         for key, why in sorted(ds.assumptions.items()):
             click.echo(f"    {key}: {why}")
+
+
+def _has(ds, dotted: str) -> bool:
+    node = ds.config
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return True
 
 
 def _dataset_option(f):

@@ -575,7 +575,7 @@ KEYS: tuple[Key, ...] = (
         NUMBER,
         "frame rate of the drop camera (protocol; the diagnosis measures it from the tracks)",
         ("cli",),
-        unit="1/s",
+        unit="frames/s",
         range="> 0",
     ),
     Key(
@@ -886,7 +886,7 @@ KEYS: tuple[Key, ...] = (
         NUMBER,
         "frame rate of the pile camera (protocol)",
         ("cli",),
-        unit="1/s",
+        unit="frames/s",
         range="> 0",
     ),
     Key(
