@@ -209,7 +209,13 @@ def _test_keys(test: str) -> list[Key]:
     prefix = f"tests.{test}"
     recording_readers = _RECORDING_READERS[test]
     return [
-        Key(prefix, TABLE, f"the {test} test: its recording and rig", ("datasets",)),
+        Key(
+            prefix,
+            TABLE,
+            f"the {test} test: its recording and rig",
+            ("datasets",),
+            via=('config.get("tests", {})',),
+        ),
         Key(
             f"{prefix}.recording",
             STRING,
@@ -271,6 +277,9 @@ _INC = "tests.incline"
 _REP = "tests.repose"
 _SPEC = "tests.specimens"
 _HOP = "tests.hopper"
+# the drop and incline workflows read face and rotation through workflows.common's
+# specimen_as_recorded (f"tests.{test}.rotation"), as the recorded specimen's attributes
+_ROTATION_VIA = ("recorded.rotation", "specimen.rotation")
 _GUIDE_VIA = ('f"tests.{TEST}.guide_{prop}"',)
 _SPHERE_VIA = ('f"tests.{TEST}.sphere_{prop}"',)
 _HOPPER_RIG_VIA = ('f"tests.hopper.{key}"',)
@@ -280,8 +289,6 @@ _CONTACT_STEEL_VIA = (
     'f"contact.potato_steel_{setup.pair_property}"',
 )
 _CONTACT_POTATO_VIA = ('f"contact.potato_potato_{prop}"',)
-_SPECIMEN_SIZE_VIA = ('f"specimens.{specimen}.{k}"', 'f"{key}.{k}"', 'f"{name}.{k}"')
-_MATERIAL_VIA = ('f"{name}.{k}"', "MATERIAL_TABLE")
 
 _CONTACT_READERS = ("materials", "workflows.repose")
 
@@ -309,7 +316,6 @@ KEYS: tuple[Key, ...] = (
         unit="kg/m³",
         default=REQUIRED,
         range="> 0",
-        via=_MATERIAL_VIA,
     ),
     Key(
         "material.potato.density_range_kg_m3",
@@ -318,7 +324,6 @@ KEYS: tuple[Key, ...] = (
         ("intrinsic", "workflows.common"),
         unit="kg/m³",
         range="> 0",
-        via=_MATERIAL_VIA,
     ),
     Key(
         "material.potato.density_sd_kg_m3",
@@ -362,7 +367,6 @@ KEYS: tuple[Key, ...] = (
         ("intrinsic", "report"),
         unit="%",
         range="[0, 100]",
-        via=_MATERIAL_VIA,
     ),
     Key(
         "material.potato.moisture_wet_basis_sd_pct",
@@ -472,7 +476,6 @@ KEYS: tuple[Key, ...] = (
             ("workflows.common", "intrinsic"),
             unit="mm",
             range="> 0",
-            via=_SPECIMEN_SIZE_VIA,
         )
         for dim, what in (
             ("length", "length (longest extent)"),
@@ -487,7 +490,6 @@ KEYS: tuple[Key, ...] = (
         ("workflows.common", "intrinsic"),
         unit="g",
         range="> 0",
-        via=_SPECIMEN_SIZE_VIA,
     ),
     Key(
         "specimens.<name>.shape_index",
@@ -495,7 +497,6 @@ KEYS: tuple[Key, ...] = (
         "the piece's shape index (compared with the specimens table's)",
         ("intrinsic",),
         range="> 0",
-        via=_SPECIMEN_SIZE_VIA,
     ),
     Key(
         "specimens.<name>.proportion",
@@ -503,14 +504,13 @@ KEYS: tuple[Key, ...] = (
         "the subtype's share of the sample (compared with the specimens table's)",
         ("intrinsic",),
         range="[0, 1]",
-        via=_SPECIMEN_SIZE_VIA,
     ),
     # [tests]
     Key("tests", TABLE, "one table per laboratory test", ("datasets",)),
     # [tests.drop]
     *_test_keys("drop"),
     _specimen_key("drop", ("workflows.restitution", "diagnosis.drop_model")),
-    _face_key("drop", ("workflows.restitution", "diagnosis.drop_model")),
+    _face_key("drop", ("workflows.common", "workflows.restitution", "diagnosis.drop_model")),
     Key(
         f"{_DROP}.release_tilt_deg",
         NUMBER,
@@ -533,9 +533,10 @@ KEYS: tuple[Key, ...] = (
         f"{_DROP}.rotation",
         STRING,
         '"locked": the specimen is held from rotating (a drop guide)',
-        ("workflows.restitution", "diagnosis.drop_model"),
+        ("workflows.common", "workflows.restitution", "diagnosis.drop_model"),
         default="free",
         choices=("free", "locked"),
+        via=_ROTATION_VIA,
     ),
     Key(
         f"{_DROP}.friction",
@@ -715,15 +716,16 @@ KEYS: tuple[Key, ...] = (
     # [tests.incline]
     *_test_keys("incline"),
     _specimen_key("incline", ("workflows.friction", "diagnosis.incline_diag")),
-    _face_key("incline", ("workflows.friction",)),
+    _face_key("incline", ("workflows.common", "workflows.friction")),
     Key(
         f"{_INC}.rotation",
         STRING,
         '"locked" (held from rolling) or "free", in the sliding test; the rolling test is '
         "always free",
-        ("workflows.friction",),
+        ("workflows.common", "workflows.friction"),
         default="locked",
         choices=("locked", "free"),
+        via=_ROTATION_VIA,
     ),
     Key(
         f"{_INC}.tilt_rate_deg_s",
@@ -1147,7 +1149,7 @@ KEYS: tuple[Key, ...] = (
         STRING,
         "why the value at that dotted key is assumed (the key must point at a value)",
         ("datasets", "report"),
-        via=("dataset.assumptions",),
+        via=('config.get("assumptions", {})', "dataset.assumptions"),
     ),
 )
 
@@ -1171,7 +1173,7 @@ TRIAL_FILES: dict[str, tuple[tuple[str, ...], tuple[str, ...], str]] = {
     ),
     "tests.incline.trials": (
         ("trial_id", "order", "elapsed_min", "face", "mass_g", "onset_deg"),
-        ("mode",),
+        (),
         "one row per tilt",
     ),
     "tests.hopper.trials": (
@@ -1294,9 +1296,9 @@ def markdown_reference() -> str:
             continue
         kind = key.type + (f" ({key.unit})" if key.unit else "")
         readers = ", ".join(f"`{r}`" for r in key.readers)
-        path = key.path.replace("X[1-6]", "X1…X6").replace("<", "&lt;").replace(">", "&gt;")
-        allowed = _allowed(key).replace("<", "&lt;").replace(">", "&gt;")
-        description = key.description.replace("|", "/").replace("<", "&lt;").replace(">", "&gt;")
+        path = key.path.replace("X[1-6]", "X1…X6")
+        allowed = _allowed(key).replace(">=", "≥").replace("<=", "≤")
+        description = key.description.replace("|", "/")
         lines.append(
             f"| `{path}` | {kind} | {allowed} | {_shown(key.default)} | {readers} | {description} |"
         )
