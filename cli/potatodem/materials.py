@@ -90,6 +90,11 @@ class MaterialCard:
             return table[key]
         return table[_pair_key(FOLLOWS.get(a, a), FOLLOWS.get(b, b))]
 
+    def with_density(self, density_kg_m3: float) -> MaterialCard:
+        """A copy with the potato density changed (e.g. the density a weighed mass implies)."""
+        value = check_range("potato density (kg/m3)", density_kg_m3, 100.0, 5000.0)
+        return self if value == self.density_kg_m3 else replace(self, density_kg_m3=value)
+
     def with_pair(self, prop: str, a: str, b: str, value: float) -> MaterialCard:
         """A copy with one pair coefficient changed (range-checked)."""
         low, high, open_low = _PAIR_LIMITS[prop]

@@ -1,4 +1,4 @@
-"""The drop test: a tuber clump released skin down onto a steel plate.
+"""The drop test: a tuber clump released onto a steel plate, on the face the test names.
 
 Heights use one datum for simulation and measurement: the gap between the tuber's
 lowest point and the plate. The release height is that gap at release; the rebound
@@ -72,6 +72,7 @@ def drop_spec(
     geometry_: DropGeometry | None = None,
     bounces: int = 1,
     stiffness: dict | None = None,
+    rotation_locked: bool = False,
 ) -> RunSpec:
     """The run that drops ``clump`` from ``release_height_m`` (gap under its lowest point).
 
@@ -81,7 +82,9 @@ def drop_spec(
     same restitution at every impact speed) to ``hertz/stiffness`` with the given
     ``kn``, ``kt``, ``gamman``, ``gammat`` constants for every type pair (LIGGGHTS:
     k_n = kn sqrt(delta R*), gamma_n = gamman M* sqrt(delta R*), which makes the
-    restitution fall with impact speed).
+    restitution fall with impact speed). ``rotation_locked`` holds the clump's rotation
+    (a specimen held by a drop guide or holder); the clump falls in the pose of its
+    template coordinates (see :func:`potatodem.shapes.orient.orient`).
     """
     if not 1 <= int(bounces) <= 20:
         raise EngineError(f"a drop run lasts 1 to 20 bounces, not {bounces}")
@@ -130,6 +133,7 @@ def drop_spec(
         "n_steps": n_steps,
         "normal_model": "hertz/stiffness" if stiffness else "hertz",
         "stiffness": _stiffness_tables(stiffness) if stiffness else None,
+        "rotation_locked": bool(rotation_locked) and clump.n_spheres > 1,
         **SEEDS,
     }
     deck = engine.render("drop.in.j2", context)
@@ -152,6 +156,7 @@ def drop_spec(
             "preset": preset.name,
             **({"bounces": int(bounces)} if int(bounces) != 1 else {}),
             **({"stiffness": dict(stiffness)} if stiffness else {}),
+            **({"rotation_locked": True} if rotation_locked else {}),
         },
     )
 

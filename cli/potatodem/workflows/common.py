@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numpy as np
+
 from potatodem import __version__, engine
-from potatodem.errors import PotatodemError
+from potatodem.errors import DatasetError, PotatodemError
 from potatodem.intrinsic import intrinsic_overrides, measure_intrinsic
 from potatodem.materials import MaterialCard
 from potatodem.presets import Preset
@@ -11,6 +15,7 @@ from potatodem.shapes import Clump
 from potatodem.shapes.build import build_clump
 from potatodem.shapes.build import report as clump_report
 from potatodem.shapes.library import SUBTYPES, PieceSize
+from potatodem.shapes.orient import SKIN, check_face, orient, tilt_about_y
 
 
 def specimen_size(dataset, specimen: str) -> tuple[PieceSize, str]:
@@ -39,13 +44,112 @@ def _size_assumed(dataset, specimen: str, source: str) -> bool:
     )
 
 
-def clump_for_specimen(dataset, specimen: str, preset: Preset) -> tuple[Clump, dict]:
-    """The library clump of a subtype at the preset's resolution, and what it is."""
+IMPLIED_DENSITY_TOLERANCE_PCT = 10.0  # schema default of the key below
+
+
+def _dataset_line(dataset, dotted: str) -> int | None:
+    parts = tuple(dotted.split("."))
+    lines = getattr(dataset, "key_lines", {}) or {}
+    for k in range(len(parts), 0, -1):
+        if parts[:k] in lines:
+            return lines[parts[:k]]
+    return None
+
+
+def mass_reconciliation(
+    dataset,
+    specimen: str,
+    clump_volume_m3: float,
+    mass_g: float | None = None,
+    sizes_from_table: bool = False,
+) -> dict:
+    """The weighed mass against the clump's volume: the density that makes them agree.
+
+    The weighed mass is ``mass_g`` (a trial's), else ``specimens.<name>.mass_g``; the
+    subtype's mean mass in the specimens table is compared too when the clump has that
+    table's mean sizes (``sizes_from_table``) but, not being the tested piece's own
+    weighing, is reported only. A weighed mass sets the deck's density to
+    m / V(clump); one whose implied density leaves ``material.potato.density_range_kg_m3``
+    by more than ``material.potato.implied_density_tolerance_pct`` is refused in one line.
+    """
+    density = float(dataset.get("material.potato.density_kg_m3"))
+    low, high = (
+        float(v) for v in dataset.get("material.potato.density_range_kg_m3", [density] * 2)
+    )
+    tolerance = float(
+        dataset.get("material.potato.implied_density_tolerance_pct", IMPLIED_DENSITY_TOLERANCE_PCT)
+    )
+    key = f"specimens.{specimen}.mass_g"
+    source, applied = None, False
+    if mass_g is not None:
+        source, applied = "the trial's weighed mass", True
+    elif dataset.get(key, None) is not None:
+        mass_g, source, applied = float(dataset.get(key)), f"dataset.toml {key}", True
+    elif sizes_from_table and "specimens" in dataset.recordings:
+        overrides = intrinsic_overrides(measure_intrinsic(dataset))
+        if key in overrides:
+            mass_g = float(overrides[key])
+            source = (
+                f"mean weighed mass of the {specimen} rows of the specimens table "
+                "(not the tested piece's own: reported, not applied)"
+            )
+    out = {
+        "clump_mass_at_dataset_density_g": clump_volume_m3 * density * 1000,
+        "dataset_density_kg_m3": density,
+        "dataset_density_range_kg_m3": [low, high],
+        "tolerance_pct": tolerance,
+        "weighed_mass_g": mass_g,
+        "weighed_mass_source": source or "not weighed",
+        "implied_density_kg_m3": None,
+        "applied": applied,
+        "density_used_kg_m3": density,
+    }
+    if mass_g is None:
+        return out
+    implied = float(mass_g) / 1000 / clump_volume_m3
+    out["implied_density_kg_m3"] = implied
+    lo, hi = low * (1 - tolerance / 100), high * (1 + tolerance / 100)
+    if not lo <= implied <= hi:
+        raise DatasetError(
+            dataset.toml_path,
+            f"the {specimen} clump ({clump_volume_m3 * 1e6:.1f} cm3 at the measured sizes) "
+            f"weighed {float(mass_g):g} g ({source}) implies a density of {implied:.0f} kg/m3, "
+            f"outside the dataset's {low:g}-{high:g} kg/m3 by more than {tolerance:g} %: "
+            "check the sizes, the mass or material.potato.density_range_kg_m3",
+            _dataset_line(
+                dataset,
+                key
+                if source and source.startswith("dataset")
+                else "material.potato.density_range_kg_m3",
+            ),
+        )
+    if applied:
+        out["density_used_kg_m3"] = implied
+    return out
+
+
+def clump_for_specimen(
+    dataset,
+    specimen: str,
+    preset: Preset,
+    mass_g: float | None = None,
+    size: PieceSize | None = None,
+) -> tuple[Clump, dict]:
+    """The library clump of a subtype at the preset's resolution, and what it is.
+
+    ``size`` (a trial's measured sizes) replaces the dataset's; ``mass_g`` (a trial's
+    weighed mass) the dataset's ``specimens.<name>.mass_g``. ``info["mass"]`` reconciles
+    the weighed mass with the clump (:func:`mass_reconciliation`); its
+    ``density_used_kg_m3`` is the density the decks must give the clump.
+    """
     if specimen not in SUBTYPES:
         raise PotatodemError(
             f"'{specimen}' is not a cut-tuber subtype (known: {', '.join(SUBTYPES)})"
         )
-    size, source = specimen_size(dataset, specimen)
+    if size is None:
+        size, source = specimen_size(dataset, specimen)
+    else:
+        source = "the trial's measured sizes"
     clump = build_clump(specimen, size, preset.clump_spheres, grid_points=preset.clump_grid_points)
     density = float(dataset.get("material.potato.density_kg_m3"))
     accuracy = clump_report(specimen, clump, density)
@@ -58,14 +162,94 @@ def clump_for_specimen(dataset, specimen: str, preset: Preset) -> tuple[Clump, d
             "thickness": size.thickness_m * 1000,
         },
         "dimensions_source": source,
-        "dimensions_assumed": _size_assumed(dataset, specimen, source),
+        "dimensions_assumed": source != "the trial's measured sizes"
+        and _size_assumed(dataset, specimen, source),
         "cut_geometry": "assumed: the subtype's cut planes (positions and angles) are "
         "potatodem's choice, the study shows pictures only (see potatodem.shapes.library)",
         **accuracy.to_dict(),
         "mass_clump_g": props["clump"]["mass_kg"] * 1000,
         "com_clump_frame_mm": (props["clump"]["com_m"] * 1000).tolist(),
+        "mass": mass_reconciliation(
+            dataset,
+            specimen,
+            props["clump"]["volume_m3"],
+            mass_g,
+            sizes_from_table=source.startswith("mean of the specimens table"),
+        ),
     }
     return clump, info
+
+
+@dataclass(frozen=True)
+class RecordedSpecimen:
+    """The specimen of a test as the laboratory ran it: which piece, on which face, held or
+    free, and the density that gives it its weighed mass."""
+
+    clump: Clump  # turned to rest on ``face`` (not tilted)
+    info: dict
+    face: str
+    rotation: str  # "free" | "locked"
+    density_kg_m3: float
+    com_m: np.ndarray  # centre of mass in the turned clump's frame
+
+    def posed(self, tilt_deg: float = 0.0) -> tuple[Clump, np.ndarray]:
+        """The clump tilted by ``tilt_deg`` about the horizontal y axis, and its centre."""
+        if not tilt_deg:
+            return self.clump, self.com_m
+        turn = tilt_about_y(tilt_deg)
+        return self.clump.rotated(turn), turn @ self.com_m
+
+    def describe(self) -> dict:
+        return {"face_down": self.face, "rotation": self.rotation, **self.info}
+
+
+def specimen_as_recorded(
+    dataset,
+    test: str,
+    preset: Preset,
+    face: str | None = None,
+    rotation: str | None = None,
+    mass_g: float | None = None,
+    size: PieceSize | None = None,
+) -> RecordedSpecimen:
+    """The specimen of ``tests.<test>`` (``drop`` or ``incline``) as recorded: its
+    ``specimen``, ``face_down`` and ``rotation`` keys, overridden per trial by the
+    arguments."""
+    specimen = dataset.get(f"tests.{test}.specimen")
+    face = face or str(dataset.get(f"tests.{test}.face_down", SKIN))
+    try:
+        check_face(specimen, face)
+    except PotatodemError as exc:
+        raise DatasetError(
+            dataset.toml_path,
+            f"tests.{test}.face_down: {exc}",
+            _dataset_line(dataset, f"tests.{test}.face_down"),
+        ) from None
+    rotation = rotation or str(dataset.get(f"tests.{test}.rotation", ROTATION_DEFAULTS[test]))
+    if rotation not in ROTATIONS:
+        raise DatasetError(
+            dataset.toml_path,
+            f"tests.{test}.rotation must be one of {', '.join(ROTATIONS)}, got {rotation!r}",
+            _dataset_line(dataset, f"tests.{test}.rotation"),
+        )
+    clump, info = clump_for_specimen(dataset, specimen, preset, mass_g=mass_g, size=size)
+    turned = orient(clump, face)
+    com = np.array(info["com_clump_frame_mm"]) / 1000
+    if turned.frame is not None:
+        com = turned.frame @ com
+    return RecordedSpecimen(
+        clump=turned,
+        info=info,
+        face=face,
+        rotation=rotation,
+        density_kg_m3=float(info["mass"]["density_used_kg_m3"]),
+        com_m=com,
+    )
+
+
+ROTATIONS = ("free", "locked")
+# the drop test releases a free piece; the study's sliding simulation locks its rotation
+ROTATION_DEFAULTS = {"drop": "free", "incline": "locked"}
 
 
 def material_card_text(

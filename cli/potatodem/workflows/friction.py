@@ -51,7 +51,7 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -67,7 +67,7 @@ from potatodem.materials import MaterialCard, card_from_dataset, check_range
 from potatodem.presets import Preset
 from potatodem.report_text import _render
 from potatodem.shapes import Clump
-from potatodem.workflows.common import clump_for_specimen, material_card_text, run_provenance
+from potatodem.workflows.common import material_card_text, run_provenance, specimen_as_recorded
 
 RESTITUTION_RESULT = Path("restitution-tuber-steel") / "result.json"
 # the plate contact of the incline (see the module docstring)
@@ -583,9 +583,13 @@ def calibrate_friction(
         raise PotatodemError(f"preset {preset.name} has no replicates")
 
     specimen = dataset.get("tests.incline.specimen")
-    clump, clump_info = clump_for_specimen(dataset, specimen, preset)
-    com_m = np.array(clump_info["com_clump_frame_mm"]) / 1000
-    shape = DropGeometry.of(clump, com_m)
+    recorded = specimen_as_recorded(dataset, "incline", preset)
+    clump, clump_info = recorded.clump, recorded.info
+    card = card.with_density(recorded.density_kg_m3)
+    if mode == "sliding":  # the rolling test lets the piece turn whatever the key says
+        setup = replace(setup, rotation_locked=recorded.rotation == "locked")
+    shape = DropGeometry.of(clump, recorded.com_m)
+    mass = clump_info["mass"]
     spread = float(dataset.get(f"tests.incline.{mode}_yaw_spread_deg"))
     replicates = replicate_orientations(mode, preset.replicates, spread)
     rig = InclineRig(
@@ -596,7 +600,10 @@ def calibrate_friction(
         setup=setup,
         replicates=tuple(replicates),
         shape=shape,
-        mass_kg=clump_info["mass_clump_g"] / 1000,
+        mass_kg=clump_info["mass_clump_g"]
+        / 1000
+        * mass["density_used_kg_m3"]
+        / mass["dataset_density_kg_m3"],
     )
     campaign = InclineCampaign(store, rig, workers, report)
     notes: list[str] = []
@@ -758,8 +765,10 @@ def calibrate_friction(
             "restitution": restitution,
             "restitution_source": restitution_source,
             "replicates": [{"replicate": k + 1, "yaw_deg": yaw} for k, yaw in replicates],
+            "face_down": recorded.face,
+            "mass": clump_info["mass"],
             "orientation": (
-                "skin down, turned about the vertical by the replicate's yaw; "
+                f"{recorded.face} down, turned about the vertical by the replicate's yaw; "
                 + (
                     "any yaw (rotation locked, so it does not matter)"
                     if mode == "sliding"

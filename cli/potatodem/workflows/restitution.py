@@ -21,7 +21,7 @@ from potatodem.experiments import drop
 from potatodem.fitting.regression import PolynomialFit
 from potatodem.materials import card_from_dataset, check_range
 from potatodem.presets import Preset
-from potatodem.workflows.common import clump_for_specimen, material_card_text, run_provenance
+from potatodem.workflows.common import material_card_text, run_provenance, specimen_as_recorded
 
 # LIGGGHTS accepts 0.05 < e <= 1; a sweep is widened no further than this.
 RESTITUTION_LIMITS = (0.06, 1.0)
@@ -42,47 +42,84 @@ class SweepPoint:
     observables: dict
 
 
+# Gauss-Hermite nodes (in sd) and weights of a normal release tilt: the rebound averaged
+# over the tilt distribution, exact for a rebound quadratic in the tilt
+TILT_NODES_SD = (-math.sqrt(3.0), 0.0, math.sqrt(3.0))
+TILT_WEIGHTS = (1.0 / 6.0, 2.0 / 3.0, 1.0 / 6.0)
+
+
+def release_tilts(mean_deg: float, sd_deg: float) -> list[tuple[float, float]]:
+    """(tilt, weight) of the drops that stand for one release: one drop at the mean tilt,
+    or three Gauss-Hermite drops when the experimenter gives a spread."""
+    if not sd_deg:
+        return [(float(mean_deg), 1.0)]
+    return [
+        (float(mean_deg + node * sd_deg), weight)
+        for node, weight in zip(TILT_NODES_SD, TILT_WEIGHTS, strict=True)
+    ]
+
+
 class DropCampaign:
-    """Drop runs at one release height for the given restitutions, through the run store."""
+    """Drop runs at one release height for the given restitutions, through the run store.
+
+    Each restitution is one drop of the specimen as recorded (face down, rotation, mass),
+    or, with a spread of release tilts, the weighted mean of its Gauss-Hermite drops.
+    """
 
     def __init__(
         self,
         store: RunStore,
         card,
-        clump,
+        specimen,
         preset: Preset,
         workers: int,
         report: Callable[[str], None],
-        com_m: np.ndarray,
+        tilts: list[tuple[float, float]] | None = None,
     ):
-        self.store, self.card, self.clump, self.preset = store, card, clump, preset
+        self.store, self.card, self.specimen, self.preset = store, card, specimen, preset
         self.workers, self.report = workers, report
-        self.shape = drop.DropGeometry.of(clump, com_m)
+        self.tilts = tilts or [(0.0, 1.0)]
+        self.poses = []
+        for tilt, weight in self.tilts:
+            clump, com = specimen.posed(tilt)
+            self.poses.append((tilt, weight, clump, drop.DropGeometry.of(clump, com)))
+        self.clump = self.poses[0][2]
         self.outcomes = []
 
     def run(self, restitutions, release_height_m: float) -> list[SweepPoint]:
         specs = [
             drop.drop_spec(
                 self.card.with_pair("restitution", "potato", "steel", float(e)),
-                self.clump,
+                clump,
                 release_height_m,
                 self.preset,
-                label=f"drop {release_height_m * 1000:.0f} mm, e = {e:.4f}",
-                geometry_=self.shape,
+                label=f"drop {release_height_m * 1000:.0f} mm, e = {e:.4f}"
+                + (f", tilt {tilt:+.1f}°" if len(self.poses) > 1 or tilt else ""),
+                geometry_=shape,
+                rotation_locked=self.specimen.rotation == "locked",
             )
             for e in restitutions
+            for tilt, _, clump, shape in self.poses
         ]
         outcomes = execute(self.store, specs, self.workers, self.report)
         self.outcomes.extend(outcomes)
-        return [
-            SweepPoint(
-                float(e),
-                drop.rebound_at_nominal(o.result["observables"], release_height_m),
-                o.run_dir.name,
-                o.result["observables"],
+        k = len(self.poses)
+        points = []
+        for i, e in enumerate(restitutions):
+            group = outcomes[i * k : (i + 1) * k]
+            rebounds = [
+                drop.rebound_at_nominal(o.result["observables"], release_height_m) for o in group
+            ]
+            centre = group[len(group) // 2]
+            points.append(
+                SweepPoint(
+                    float(e),
+                    float(sum(w * r for (_, w, _, _), r in zip(self.poses, rebounds, strict=True))),
+                    centre.run_dir.name,
+                    centre.result["observables"],
+                )
             )
-            for e, o in zip(restitutions, outcomes, strict=True)
-        ]
+        return points
 
 
 def bracket_sweep(
@@ -148,7 +185,7 @@ def calibrate_tuber_steel(
     started = time.perf_counter()
     engine.executable()  # fail before any work when LIGGGHTS is missing
     card = card_from_dataset(dataset)
-    # the study switches friction off for the drop test
+    # plate friction during the drop (the study switches it off)
     friction = float(dataset.get("tests.drop.friction", 0.0))
     card = card.with_pair("friction", "potato", "steel", friction)
     card = card.with_pair("rolling_friction", "potato", "steel", friction)
@@ -175,16 +212,13 @@ def calibrate_tuber_steel(
         raise PotatodemError("a quadratic fit needs at least 3 sweep points")
 
     specimen = dataset.get("tests.drop.specimen")
-    clump, clump_info = clump_for_specimen(dataset, specimen, preset)
-    campaign = DropCampaign(
-        store,
-        card,
-        clump,
-        preset,
-        workers,
-        report,
-        com_m=np.array(clump_info["com_clump_frame_mm"]) / 1000,
-    )
+    recorded = specimen_as_recorded(dataset, "drop", preset)
+    clump_info = recorded.info
+    card = card.with_density(recorded.density_kg_m3)
+    tilt_deg = float(dataset.get("tests.drop.release_tilt_deg", 0.0))
+    tilt_sd_deg = float(dataset.get("tests.drop.release_tilt_sd_deg", 0.0))
+    tilts = release_tilts(tilt_deg, tilt_sd_deg)
+    campaign = DropCampaign(store, card, recorded, preset, workers, report, tilts=tilts)
     height_m = height_mm / 1000.0
     notes: list[str] = []
 
@@ -298,6 +332,16 @@ def calibrate_tuber_steel(
         "trend": trend,
         "study": {"value": study_value, "note": STUDY_NOTE},
         "clump": clump_info,
+        "specimen_as_tested": {
+            "specimen": specimen,
+            "face_down": recorded.face,
+            "rotation": recorded.rotation,
+            "release_tilt_deg": tilt_deg,
+            "release_tilt_sd_deg": tilt_sd_deg,
+            "drops_per_release": [{"tilt_deg": t, "weight": w} for t, w in tilts],
+            "plate_friction": friction,
+            "mass": clump_info["mass"],
+        },
         "friction_during_drop": friction,
         "assumptions": sorted(
             k
