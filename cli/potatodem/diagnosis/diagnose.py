@@ -152,7 +152,7 @@ def confirm(problem, rig, selection, report) -> dict | None:
     grid = problem.grids[model.id]
     rows = []
     for h, o in zip(heights, outcomes, strict=True):
-        direct = drop_model.observe(o, h, problem.obs.camera)
+        direct = drop_model.observe(o, h, problem.obs.camera, rig.tracked_point)
         rows.append(
             {
                 "height_mm": float(h * 1000),
@@ -410,7 +410,8 @@ def diagnose_dataset(
     if "drop" in wanted:
         obs = load_drop(dataset)
         report(f"drop test: {obs.source}")
-        rig = drop_model.DropRig(dataset, preset, store, workers, report)
+        trials = obs.table if obs.level == "tracks" else None
+        rig = drop_model.DropRig(dataset, preset, store, workers, report, trials=trials)
         heights = np.sort(obs.table["height_m"].unique())
         grids = {drop_model.BASE.id: rig.grid(drop_model.BASE, heights, obs.camera)}
         if heights.size >= 3:

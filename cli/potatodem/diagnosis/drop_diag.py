@@ -192,7 +192,8 @@ class Problem:
         params = dict(zip(names, x, strict=True))
         table = self.obs.table if rows is None else self.obs.table.iloc[rows]
         params["hours_ref"] = float(self.obs.table["hours"].mean())
-        return drop_model.predict(grid, params, table["height_m"], table["hours"])
+        faces = table["face"].astype(str).to_numpy() if "face" in table.columns else None
+        return drop_model.predict(grid, params, table["height_m"], table["hours"], faces)
 
     def _whitener(self) -> np.ndarray | None:
         """Inverse Cholesky factor of the components' correlation matrix (trial level), or

@@ -103,15 +103,52 @@ class Grid:
     def bounds(self) -> tuple[float, float]:
         return float(self.theta[0]), float(self.theta[-1])
 
-    def at(self, component: str, heights_m, theta) -> np.ndarray:
-        """The component at each trial's (true) release height and parameter value."""
+    def at(self, component: str, heights_m, theta, faces=None) -> np.ndarray:
+        """The component at each trial's (true) release height and parameter value
+        (``faces`` is for :class:`FaceGrids`; one grid is one face)."""
         h = np.atleast_1d(np.asarray(heights_m, dtype=float))
         th = np.broadcast_to(np.asarray(theta, dtype=float), h.shape)
         return self._spline[component].ev(th, h)
 
 
+@dataclass
+class FaceGrids:
+    """One contact model's grids, one per face the trials landed on (``tests.drop.trials``
+    column ``face``): each trial is predicted from the runs of its own face. ``primary``
+    is the test's ``face_down``, or the face most trials name."""
+
+    grids: dict[str, Grid]
+    primary: str
+
+    @property
+    def model(self) -> ContactModel:
+        return self.grids[self.primary].model
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        return self.grids[self.primary].bounds
+
+    @property
+    def runs(self) -> list[str]:
+        return [run for grid in self.grids.values() for run in grid.runs]
+
+    def at(self, component: str, heights_m, theta, faces=None) -> np.ndarray:
+        h = np.atleast_1d(np.asarray(heights_m, dtype=float))
+        if faces is None:
+            return self.grids[self.primary].at(component, h, theta)
+        faces = np.asarray(faces, dtype=object)
+        th = np.broadcast_to(np.asarray(theta, dtype=float), h.shape)
+        out = np.empty(h.shape)
+        for face, grid in self.grids.items():
+            mask = faces == face
+            if mask.any():
+                out[mask] = grid.at(component, h[mask], th[mask])
+        return out
+
+
 def drop_card(dataset):
-    """The drop test's card: friction off as in the study (``tests.drop.friction``)."""
+    """The drop test's card with the plate friction of ``tests.drop.friction`` (the study:
+    off)."""
     friction = float(dataset.get("tests.drop.friction", 0.0))
     card = card_from_dataset(dataset)
     card = card.with_pair("friction", "potato", "steel", friction)
@@ -130,74 +167,153 @@ def stiffness_constants(card, log10_gamman: float) -> dict:
 
 
 class DropRig:
-    """Drop runs of the dataset's specimen at any height and contact parameter."""
+    """Drop runs of the dataset's specimen as recorded (face down, rotation, weighed mass)
+    at any height and contact parameter; one clump pose per face the trials landed on."""
 
-    def __init__(self, dataset, preset: Preset, store: RunStore, workers: int = 1, report=None):
-        from potatodem.workflows.common import clump_for_specimen
+    def __init__(
+        self,
+        dataset,
+        preset: Preset,
+        store: RunStore,
+        workers: int = 1,
+        report=None,
+        trials=None,
+    ):
+        from potatodem.workflows.common import specimen_as_recorded
 
         self.dataset, self.preset, self.store = dataset, preset, store
         self.workers, self.report = workers, report or (lambda line: None)
-        self.card = drop_card(dataset)
-        specimen = dataset.get("tests.drop.specimen")
-        self.clump, self.clump_info = clump_for_specimen(dataset, specimen, preset)
-        com = np.array(self.clump_info["com_clump_frame_mm"]) / 1000.0
-        self.shape = drop.DropGeometry.of(self.clump, com)
+        self.tracked_point = str(dataset.get("tests.drop.tracked_point", TRACKED_POINTS[0]))
+        mass_g, size, faces = trial_specimen(trials)
+        primary = specimen_as_recorded(dataset, "drop", preset, mass_g=mass_g, size=size)
+        if faces and primary.face not in faces:
+            primary = specimen_as_recorded(
+                dataset, "drop", preset, face=faces[0], mass_g=mass_g, size=size
+            )
+        self.primary = primary.face
+        self.specimens = {primary.face: primary}
+        for face in faces or ():
+            if face not in self.specimens:
+                self.specimens[face] = specimen_as_recorded(
+                    dataset, "drop", preset, face=face, mass_g=mass_g, size=size
+                )
+        self.card = drop_card(dataset).with_density(primary.density_kg_m3)
+        self.clump, self.clump_info = primary.clump, primary.describe()
+        self.shapes = {
+            face: drop.DropGeometry.of(sp.clump, sp.com_m) for face, sp in self.specimens.items()
+        }
+        self.shape = self.shapes[self.primary]
 
-    def spec(self, model: ContactModel, theta: float, height_m: float, label: str | None = None):
+    def spec(
+        self,
+        model: ContactModel,
+        theta: float,
+        height_m: float,
+        label: str | None = None,
+        face: str | None = None,
+    ):
+        face = face or self.primary
         card, stiffness = self.card, None
         if model is BASE:
             card = card.with_pair("restitution", "potato", "steel", float(theta))
         else:
             stiffness = stiffness_constants(card, theta)
+        specimen = self.specimens[face]
+        tag = "" if face == self.primary and face == "skin" else f", {face} down"
         return drop.drop_spec(
             card,
-            self.clump,
+            specimen.clump,
             float(height_m),
             self.preset,
-            label=label or f"drop {height_m * 1000:.0f} mm, {model.describe(theta)}",
-            geometry_=self.shape,
+            label=label or f"drop {height_m * 1000:.0f} mm, {model.describe(theta)}{tag}",
+            geometry_=self.shapes[face],
             bounces=BOUNCES,
             stiffness=stiffness,
+            rotation_locked=specimen.rotation == "locked",
         )
 
     def run(self, specs) -> list:
         return execute(self.store, specs, workers=self.workers, report=self.report)
 
-    def grid(self, model: ContactModel, heights_m, camera: dict | None = None) -> Grid:
-        """The model's runs at every height and grid value; observables through
-        :func:`observe` (filmed like the recordings when ``camera`` is given)."""
+    def grid(self, model: ContactModel, heights_m, camera: dict | None = None):
+        """The model's runs at every height and grid value, for every face; observables
+        through :func:`observe` (filmed like the recordings when ``camera`` is given).
+        One face gives a :class:`Grid`, several a :class:`FaceGrids`."""
         heights = np.array(sorted({round(float(h), 6) for h in heights_m}))
         if len(heights) < 2:
             raise ValueError("a drop grid needs at least two release heights")
         theta = np.array(model.grid, dtype=float)
-        specs = [self.spec(model, th, h) for th in theta for h in heights]
+        faces = list(self.specimens)
+        specs = [self.spec(model, th, h, face=f) for f in faces for th in theta for h in heights]
         outcomes = self.run(specs)
-        values = {c: np.empty((len(theta), len(heights))) for c in COMPONENTS}
-        for k, outcome in enumerate(outcomes):
-            i, j = divmod(k, len(heights))
-            obs = observe(outcome, heights[j], camera)
-            for c in COMPONENTS:
-                values[c][i, j] = obs[c]
-        return Grid(model, heights, theta, values, [o.run_dir.name for o in outcomes])
+        per_face = len(theta) * len(heights)
+        grids = {}
+        for n, face in enumerate(faces):
+            values = {c: np.empty((len(theta), len(heights))) for c in COMPONENTS}
+            mine = outcomes[n * per_face : (n + 1) * per_face]
+            for k, outcome in enumerate(mine):
+                i, j = divmod(k, len(heights))
+                obs = observe(outcome, heights[j], camera, self.tracked_point)
+                for c in COMPONENTS:
+                    values[c][i, j] = obs[c]
+            grids[face] = Grid(model, heights, theta, values, [o.run_dir.name for o in mine])
+        if len(grids) == 1:
+            return grids[self.primary]
+        return FaceGrids(grids, self.primary)
+
+
+TRACKED_POINTS = ("centroid", "lowest")
+# the column of the drop deck's track each tracked point is
+TRACK_COLUMN = {"centroid": "z_m", "lowest": "gap_m"}
+
+
+def trial_specimen(trials) -> tuple[float | None, object, list[str]]:
+    """What the trials table says of the specimen: the median weighed mass (g), the median
+    measured sizes (a PieceSize, when the table has ``length_mm``, ``width_mm`` and
+    ``thickness_mm``) and the faces the drops landed on (most frequent first).
+
+    One clump stands for every drop: a drop's physics does not depend on the mass (the
+    damping follows the restitution), and the spread of masses and sizes is what the
+    specimen-mass view of the diagnosis looks at."""
+    if trials is None or len(trials) == 0:
+        return None, None, []
+    from potatodem.shapes.library import PieceSize
+
+    mass = float(np.median(trials["mass_g"])) if "mass_g" in trials else None
+    size = None
+    columns = ("length_mm", "width_mm", "thickness_mm")
+    if all(c in trials for c in columns) and not trials[list(columns)].isna().any().any():
+        size = PieceSize(*(float(np.median(trials[c])) / 1000.0 for c in columns))
+    faces = []
+    if "face" in trials:
+        faces = [str(f) for f in trials["face"].astype(str).value_counts().index]
+    return mass, size, faces
 
 
 FILM_PHASES = (0.0, 0.25, 0.5, 0.75)  # frame phases averaged when filming a simulated track
 
 
-def observe(outcome, nominal_height_m: float, camera: dict | None = None) -> dict:
+def observe(
+    outcome, nominal_height_m: float, camera: dict | None = None, tracked_point: str = "centroid"
+) -> dict:
     """A run's observables, dimensionless. With ``camera`` (``fps``, ``noise_m``) the
     simulated track is sampled at the recording's frame rate (noise free, averaged over
     :data:`FILM_PHASES` of the frame clock) and its flights are found with the recording's
     noise level, so that sampling and segmentation bias the simulation as they bias the
-    recording."""
-    if camera is None:
-        return normalise(outcome.result["observables"]["track"], nominal_height_m)
+    recording. ``tracked_point`` is the point the camera followed (``tests.drop.tracked_point``):
+    the simulated track is that point's height, the centre of mass or the lowest point."""
     from potatodem import engine
     from potatodem.diagnosis.tracks import track_observables
 
+    if tracked_point not in TRACK_COLUMN:
+        raise ValueError(f"tracked point {tracked_point!r}: one of {', '.join(TRACK_COLUMN)}")
+    if camera is None and tracked_point == "centroid":
+        return normalise(outcome.result["observables"]["track"], nominal_height_m)
     track = engine.parse_print(outcome.run_dir / "track.txt")
     t_sim = track["t_s"].to_numpy() - float(track["t_s"].iloc[0])
-    z_sim = track["z_m"].to_numpy()
+    z_sim = track[TRACK_COLUMN[tracked_point]].to_numpy()
+    if camera is None:
+        return normalise(track_observables(t_sim, z_sim), nominal_height_m)
     dt = 1.0 / float(camera["fps"])
     runs = []
     for phase in FILM_PHASES:
@@ -220,8 +336,9 @@ def normalise(track_obs: dict, nominal_height_m: float) -> dict:
     }
 
 
-def predict(grid: Grid, params: dict, heights_m, hours) -> dict[str, np.ndarray]:
-    """Every component for trials at nominal ``heights_m`` and session times ``hours``.
+def predict(grid, params: dict, heights_m, hours, faces=None) -> dict[str, np.ndarray]:
+    """Every component for trials at nominal ``heights_m`` and session times ``hours``
+    (landed on ``faces``, for a :class:`FaceGrids`).
 
     ``params``: ``theta`` (the grid's parameter), and optionally ``datum_offset`` (m),
     ``scale_factor``, ``time_scale_factor``, ``drift`` (theta per hour)."""
@@ -236,9 +353,9 @@ def predict(grid: Grid, params: dict, heights_m, hours) -> dict[str, np.ndarray]
     f = float(params.get("time_scale_factor", 1.0))
     grow = h_true / h_nom
     return {
-        "ratio": grid.at("ratio", h_true, theta),
-        "speed": grid.at("speed", h_true, theta) * np.sqrt(grow) * s / f,
-        "acceleration": grid.at("acceleration", h_true, theta) * s / f**2,
-        "drop": grid.at("drop", h_true, theta) * grow * s,
-        "rebound": grid.at("rebound", h_true, theta) * grow * s,
+        "ratio": grid.at("ratio", h_true, theta, faces),
+        "speed": grid.at("speed", h_true, theta, faces) * np.sqrt(grow) * s / f,
+        "acceleration": grid.at("acceleration", h_true, theta, faces) * s / f**2,
+        "drop": grid.at("drop", h_true, theta, faces) * grow * s,
+        "rebound": grid.at("rebound", h_true, theta, faces) * grow * s,
     }

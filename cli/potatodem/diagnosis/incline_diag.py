@@ -6,9 +6,10 @@ Recordings: ``tests.incline.trials`` — one row per sliding trial: ``trial_id``
 
 Model: the rotation-locked clump of the friction calibration, tilted until it slides, run
 in LIGGGHTS over a grid of potato-steel static friction; the onset angle is interpolated
-between the runs (a cubic spline). A locked clump slides when the Coulomb limit of the
-spheres touching the plate is reached, so a cut face's own friction is run on the same
-(skin-down) clump: an assumption, stated in the output.
+between the runs (a cubic spline); the clump rests on ``tests.incline.face_down`` and is
+locked or free as ``tests.incline.rotation`` says. A locked clump slides when the Coulomb
+limit of the spheres touching the plate is reached, so a cut face's own friction is run on
+the same clump whichever face a trial names: an assumption, stated in the output.
 
 Candidates: ``session-drift`` (friction changing linearly with the trial's time in the
 session) and ``cut-face-contact`` (cut faces with their own friction, a ratio to the skin's).
@@ -19,7 +20,7 @@ predicted from the other two thirds.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -36,8 +37,8 @@ from potatodem.presets import Preset
 TRIAL_COLUMNS = ("trial_id", "order", "elapsed_min", "face", "mass_g", "onset_deg")
 FRICTION_GRID = tuple(np.round(np.linspace(0.30, 0.62, 6), 4))
 FACE_NOTE = (
-    "a cut face's friction is run on the skin-down clump: a locked clump slides at the "
-    "Coulomb limit of the spheres touching the plate (assumed)"
+    "a cut face's friction is run on the test's clump (tests.incline.face_down): a locked "
+    "clump slides at the Coulomb limit of the spheres touching the plate (assumed)"
 )
 
 
@@ -82,7 +83,7 @@ class InclineRigDiag:
         from potatodem.experiments import incline
         from potatodem.experiments.drop import DropGeometry
         from potatodem.materials import card_from_dataset
-        from potatodem.workflows.common import clump_for_specimen
+        from potatodem.workflows.common import specimen_as_recorded
         from potatodem.workflows.friction import MODES, InclineRig
 
         self.dataset, self.preset, self.store = dataset, preset, store
@@ -90,17 +91,21 @@ class InclineRigDiag:
         restitution = float(dataset.get("contact.potato_steel_restitution"))
         card = card_from_dataset(dataset).with_pair("restitution", "potato", "steel", restitution)
         card = card.with_pair("rolling_friction", "potato", "steel", 0.0)
-        clump, info = clump_for_specimen(dataset, dataset.get("tests.incline.specimen"), preset)
-        shape = DropGeometry.of(clump, np.array(info["com_clump_frame_mm"]) / 1000)
+        recorded = specimen_as_recorded(dataset, "incline", preset)
+        card = card.with_density(recorded.density_kg_m3)
+        mass = recorded.info["mass"]
         self.rig = InclineRig(
             card=card,
-            clump=clump,
+            clump=recorded.clump,
             protocol=incline.InclineProtocol.from_dataset(dataset),
             preset=preset,
-            setup=MODES["sliding"],
+            setup=replace(MODES["sliding"], rotation_locked=recorded.rotation == "locked"),
             replicates=((0, 0.0),),
-            shape=shape,
-            mass_kg=info["mass_clump_g"] / 1000,
+            shape=DropGeometry.of(recorded.clump, recorded.com_m),
+            mass_kg=recorded.info["mass_clump_g"]
+            / 1000
+            * mass["density_used_kg_m3"]
+            / mass["dataset_density_kg_m3"],
         )
 
     def run(self, frictions) -> list:

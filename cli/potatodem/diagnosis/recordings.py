@@ -5,11 +5,14 @@ and is what the calibration reads):
 
 ``tests.drop.trials`` — one row per drop: ``trial_id``, ``order`` (acquisition order),
 ``elapsed_min`` (minutes since the session began), ``release_height_mm`` (as set on the
-stand), ``face`` (what landed: ``skin`` or ``cut``), ``mass_g``; ``camera_fps`` may be given
-per trial, else ``tests.drop.camera_fps``.
+stand), ``face`` (what landed: ``skin``, ``cut`` or ``cut1``..``cut3``: each trial is
+simulated on its face), ``mass_g`` (the clump's density gives it the trials' median mass);
+optionally ``subtype`` (the test's specimen) and ``length_mm, width_mm, thickness_mm`` (the
+clump is built at their medians).
 
-``tests.drop.tracks`` — the camera's centroid track of every trial: ``trial_id``, ``t_s``,
-``z_mm`` (height above the plate, up positive), optionally ``x_mm``.
+``tests.drop.tracks`` — the camera's track of every trial: ``trial_id``, ``t_s``, ``z_mm``
+(height above the plate, up positive, of the point ``tests.drop.tracked_point`` names: the
+centroid or the lowest point), optionally ``x_mm``.
 
 The observables come from each track through
 :func:`potatodem.diagnosis.tracks.track_observables`, the code simulated tracks go
@@ -29,8 +32,12 @@ from potatodem.datasets import read_recording
 from potatodem.diagnosis import drop_model
 from potatodem.diagnosis.tracks import estimate_noise, track_observables
 from potatodem.errors import DatasetError, PotatodemError
+from potatodem.shapes.library import SUBTYPES
 
 TRIAL_COLUMNS = ("trial_id", "order", "elapsed_min", "release_height_mm", "face", "mass_g")
+# optional: the piece each drop used (its measured sizes; one subtype per campaign)
+SIZE_COLUMNS = ("length_mm", "width_mm", "thickness_mm")
+TRIAL_SPECIMEN_COLUMNS = ("subtype", *SIZE_COLUMNS)
 TRACK_COLUMNS = ("trial_id", "t_s", "z_mm")
 
 
@@ -49,6 +56,53 @@ class DropObservations:
     @property
     def n(self) -> int:
         return int(len(self.table)) * (len(self.components) if self.level == "tracks" else 1)
+
+
+def _check_trial_specimens(dataset, trials) -> None:
+    """Each trial's face is one its piece has; a trial's subtype is the test's specimen
+    (one clump stands for the campaign); sizes are given for all three axes or none."""
+    from potatodem.shapes.orient import face_names
+
+    specimen = str(dataset.get("tests.drop.specimen"))
+    faces = face_names(specimen) if specimen in SUBTYPES else ()
+    table = trials.table
+    sizes = [c for c in SIZE_COLUMNS if c in table.columns]
+    if sizes and len(sizes) != len(SIZE_COLUMNS):
+        missing = next(c for c in SIZE_COLUMNS if c not in table.columns)
+        raise DatasetError(
+            trials.path,
+            f"the trials give {', '.join(sizes)} but not {missing}: give all three sizes",
+            trials.header_line,
+            missing,
+        )
+    for i in range(len(table)):
+        line = trials.row_lines[i]
+        face = str(table["face"].iloc[i])
+        if faces and face not in faces:
+            raise DatasetError(
+                trials.path,
+                f"a {specimen} piece has no face {face!r} (its faces: {', '.join(faces)})",
+                line,
+                "face",
+            )
+        if "subtype" in table.columns:
+            subtype = str(table["subtype"].iloc[i])
+            if subtype and subtype != specimen:
+                raise DatasetError(
+                    trials.path,
+                    f"subtype {subtype!r} is not the test's specimen ({specimen}, "
+                    "tests.drop.specimen): the diagnosis drops one clump for the campaign; "
+                    "give each subtype's drops a dataset of their own",
+                    line,
+                    "subtype",
+                )
+        if sizes:
+            cells = [float(table[c].iloc[i]) for c in SIZE_COLUMNS]
+            if any(np.isnan(v) for v in cells) and not all(np.isnan(v) for v in cells):
+                column = SIZE_COLUMNS[[np.isnan(v) for v in cells].index(True)]
+                raise DatasetError(
+                    trials.path, "a trial's sizes are all three or none", line, column
+                )
 
 
 def _resolve(dataset, key: str) -> Path | None:
@@ -82,10 +136,11 @@ def load_drop(dataset) -> DropObservations:
     tracks_path = _resolve(dataset, "tests.drop.tracks")
     if trials_path is None or tracks_path is None:
         return _summary(dataset)
-    trials = read_recording(trials_path, "drop-trials")
+    trials = read_recording(trials_path, "drop-trials", optional_columns=TRIAL_SPECIMEN_COLUMNS)
     tracks = read_recording(tracks_path, "drop-tracks", optional_columns=("x_mm",))
     _require(trials, TRIAL_COLUMNS, "trials")
     _require(tracks, TRACK_COLUMNS, "tracks")
+    _check_trial_specimens(dataset, trials)
     table = trials.table.copy()
     ids = table["trial_id"].astype(str)
     dup = ids[ids.duplicated()]

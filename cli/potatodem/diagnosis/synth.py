@@ -248,7 +248,12 @@ def get_case(case_id: str) -> DropCase | InclineCase:
     return CASES[case_id]
 
 
-def _trial_plan(case: DropCase, rng) -> pd.DataFrame:
+# weighed masses of the synthetic drops: the clump's own mass, scattered by this share (a
+# tuber's mass follows its volume, so a mass the clump cannot have would be refused)
+DROP_MASS_SD_FRACTION = 0.09
+
+
+def _trial_plan(case: DropCase, rng, mass_g: float) -> pd.DataFrame:
     heights = np.repeat(np.asarray(case.heights_mm, float), case.trials_per_height)
     order = rng.permutation(len(heights))
     table = pd.DataFrame(
@@ -258,7 +263,7 @@ def _trial_plan(case: DropCase, rng) -> pd.DataFrame:
             "elapsed_min": order * case.minutes_per_trial,
             "release_height_mm": heights,
             "face": "skin",
-            "mass_g": np.round(rng.normal(45.0, 4.0, len(heights)), 1),
+            "mass_g": np.round(rng.normal(mass_g, DROP_MASS_SD_FRACTION * mass_g, len(heights)), 1),
         }
     )
     return table.sort_values("order").reset_index(drop=True)
@@ -292,7 +297,7 @@ def generate(case, rig, out_dir: Path, seed: int = 0, report=lambda line: None):
     if isinstance(case, HopperCase):
         return generate_hopper(case, rig, out_dir, seed, report)
     rng = np.random.default_rng([seed, sum(map(ord, case.id))])
-    plan = _trial_plan(case, rng)
+    plan = _trial_plan(case, rng, rig.clump_info["mass"]["clump_mass_at_dataset_density_g"])
     truth = dict(case.truth)
     model = (
         drop_model.STIFFNESS if case.effect == "speed-dependent-restitution" else drop_model.BASE
