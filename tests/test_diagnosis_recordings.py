@@ -113,3 +113,75 @@ def test_noise_correlation_is_pooled_within_heights_and_shrunk():
     assert corr[0, 1] == pytest.approx(0.9, abs=1e-9)  # perfectly correlated, shrunk 10 %
     assert abs(corr[0, 2]) < 0.25
     assert np.allclose(np.diag(corr), 1.0)
+
+
+# --------------------------------------------------------------------------- the specimen
+
+
+def _rewrite_trials(root, column: str, values) -> None:
+    path = root / "recordings" / "drop_trials.csv"
+    table = pd.read_csv(path)
+    table[column] = values
+    path.write_text(table.to_csv(index=False))
+
+
+def test_a_trial_face_its_piece_does_not_have_names_the_row(tmp_path):
+    root = write_tracked(tmp_path)
+    _rewrite_trials(root, "face", ["skin", "cut", "cut2", "skin"])
+    with pytest.raises(DatasetError) as err:
+        load_drop(load_dataset(root))
+    message = str(err.value)
+    assert "drop_trials.csv: line 4, column 'face'" in message
+    assert "no face 'cut2'" in message and "skin, cut, cut1" in message
+
+
+def test_a_trial_of_another_subtype_is_refused_not_dropped_as_the_test_specimen(tmp_path):
+    root = write_tracked(tmp_path)
+    _rewrite_trials(root, "subtype", ["single_cut_normal"] * 3 + ["triple_cut_wedge"])
+    with pytest.raises(DatasetError) as err:
+        load_drop(load_dataset(root))
+    assert "line 5, column 'subtype'" in str(err.value)
+    assert "tests.drop.specimen" in str(err.value)
+
+
+def test_trial_sizes_are_all_three_or_none(tmp_path):
+    root = write_tracked(tmp_path)
+    _rewrite_trials(root, "length_mm", [50.0] * 4)
+    _rewrite_trials(root, "width_mm", [40.0] * 4)
+    with pytest.raises(DatasetError, match="column 'thickness_mm'.*give all three sizes"):
+        load_drop(load_dataset(root))
+
+
+def test_the_trials_median_mass_and_sizes_and_their_faces_make_the_clump():
+    from potatodem.diagnosis.drop_model import trial_specimen
+
+    table = pd.DataFrame(
+        {
+            "mass_g": [30.0, 32.0, 40.0],
+            "face": ["cut", "skin", "cut"],
+            "length_mm": [48.0, 50.0, 52.0],
+            "width_mm": [38.0, 40.0, 42.0],
+            "thickness_mm": [18.0, 20.0, 22.0],
+        }
+    )
+    mass, size, faces = trial_specimen(table)
+    assert mass == 32.0 and faces == ["cut", "skin"]
+    assert (size.length_m, size.width_m, size.thickness_m) == pytest.approx((0.05, 0.04, 0.02))
+    assert trial_specimen(None) == (None, None, [])
+
+
+def test_face_grids_predict_each_trial_from_its_own_face():
+    from potatodem.diagnosis.drop_model import BASE, COMPONENTS, FaceGrids, Grid
+
+    heights = np.array([0.2, 0.4, 0.6])
+    theta = np.array(BASE.grid)
+
+    def grid(level):
+        values = {c: np.full((len(theta), len(heights)), level) for c in COMPONENTS}
+        return Grid(BASE, heights, theta, values, [f"run-{level}"])
+
+    both = FaceGrids({"skin": grid(0.5), "cut": grid(0.2)}, primary="skin")
+    at = both.at("ratio", [0.3, 0.3, 0.5], 0.7, np.array(["cut", "skin", "cut"]))
+    assert at == pytest.approx([0.2, 0.5, 0.2])
+    assert both.at("ratio", [0.3], 0.7) == pytest.approx([0.5])  # no faces: the primary
+    assert both.bounds == (theta[0], theta[-1]) and sorted(both.runs) == ["run-0.2", "run-0.5"]

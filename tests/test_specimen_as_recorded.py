@@ -174,3 +174,45 @@ def test_a_flat_47_by_37_by_18_mm_piece_rests_cut_down_on_the_tilting_plane_and_
     assert fall.result["observables"]["release_gap_mm"] == pytest.approx(20.0, abs=0.2)
     with pytest.raises(PotatodemError, match="no face 'cut3'"):
         specimen_as_recorded(ds, "incline", SMOKE, face="cut3", size=PieceSize(0.047, 0.037, 0.018))
+
+
+# --------------------------------------------------------------------------- diagnosis rig
+
+
+def test_the_diagnosis_rig_drops_each_face_the_trials_landed_on_at_their_median_mass(
+    dataset_dir, tmp_path
+):
+    import pandas as pd
+    from potatodem.diagnosis.drop_model import BASE, DropRig
+
+    ds = load_dataset(dataset_dir)
+    clump_g = specimen_as_recorded(ds, "drop", SMOKE).info["mass"][
+        "clump_mass_at_dataset_density_g"
+    ]
+    trials = pd.DataFrame({"mass_g": [clump_g * 1.05] * 3, "face": ["cut", "cut", "skin"]})
+    rig = DropRig(ds, SMOKE, RunStore(tmp_path / "runs"), trials=trials)
+    assert rig.primary == "skin" and set(rig.specimens) == {"skin", "cut"}
+    assert rig.card.density_kg_m3 == pytest.approx(1.05 * 1200.0, rel=1e-3)
+    cut = rig.specimens["cut"].clump
+    bottom = cut.centres_m[:, 2] - cut.radii_m
+    faces = np.array(cut.faces)
+    assert bottom[faces == "cut"].mean() < bottom[faces == "skin"].mean()
+    assert "cut down" in rig.spec(BASE, 0.7, 0.2, face="cut").label
+
+
+@pytest.mark.liggghts
+def test_a_held_drop_tracked_at_its_lowest_point_reads_as_its_centroid_does(dataset_dir, tmp_path):
+    from potatodem.diagnosis.drop_model import BASE, DropRig, observe
+
+    edit(dataset_dir, "tests.drop", "rotation", '"locked"')
+    edit(dataset_dir, "tests.drop", "tracked_point", '"lowest"')
+    rig = DropRig(load_dataset(dataset_dir), SMOKE, RunStore(tmp_path / "runs"))
+    assert rig.tracked_point == "lowest"
+    (held,) = rig.run([rig.spec(BASE, 0.7, 0.2)])
+    lowest = observe(held, 0.2, None, "lowest")
+    centroid = observe(held, 0.2, None, "centroid")
+    # translation only: the lowest point is the centroid less a constant
+    for c in ("ratio", "drop", "rebound", "speed"):
+        assert lowest[c] == pytest.approx(centroid[c], rel=2e-3), c
+    filmed = observe(held, 0.2, {"fps": 100.0, "noise_m": 2e-4}, "lowest")
+    assert filmed["drop"] == pytest.approx(lowest["drop"], rel=0.02)
