@@ -421,7 +421,9 @@ def diagnose_dataset(
         fitted["drop"] = (problem, selection)
         confirmation = confirm(problem, rig, selection, report)
         plot = residual_plot(problem, selection, out_dir / "residuals.png")
-        per_test["drop"] = _test_result(problem, selection, confirmation, plot, {})
+        per_test["drop"] = _test_result(
+            problem, selection, confirmation, plot, {"specimen": rig.describe()}
+        )
     if "guide" in wanted:
         problem, rig = guide_diag.guide_problem(
             dataset, preset, store, workers, rng, bootstrap, report

@@ -132,6 +132,14 @@ class FaceGrids:
     def runs(self) -> list[str]:
         return [run for grid in self.grids.values() for run in grid.runs]
 
+    @property
+    def theta(self) -> np.ndarray:
+        return self.grids[self.primary].theta
+
+    @property
+    def heights_m(self) -> np.ndarray:
+        return self.grids[self.primary].heights_m
+
     def at(self, component: str, heights_m, theta, faces=None) -> np.ndarray:
         h = np.atleast_1d(np.asarray(heights_m, dtype=float))
         if faces is None:
@@ -234,6 +242,21 @@ class DropRig:
 
     def run(self, specs) -> list:
         return execute(self.store, specs, workers=self.workers, report=self.report)
+
+    def describe(self) -> dict:
+        """The specimen the baseline drops, as the result states it."""
+        primary = self.specimens[self.primary]
+        return {
+            "specimen": primary.info["specimen"],
+            "faces_down": list(self.specimens),
+            "primary_face": self.primary,
+            "rotation": primary.rotation,
+            "tracked_point": self.tracked_point,
+            "plate_friction": self.card.pair("friction", "potato", "steel"),
+            "dimensions_mm": primary.info["dimensions_mm"],
+            "dimensions_source": primary.info["dimensions_source"],
+            "mass": primary.info["mass"],
+        }
 
     def grid(self, model: ContactModel, heights_m, camera: dict | None = None):
         """The model's runs at every height and grid value, for every face; observables
