@@ -216,3 +216,18 @@ def test_a_held_drop_tracked_at_its_lowest_point_reads_as_its_centroid_does(data
         assert lowest[c] == pytest.approx(centroid[c], rel=2e-3), c
     filmed = observe(held, 0.2, {"fps": 100.0, "noise_m": 2e-4}, "lowest")
     assert filmed["drop"] == pytest.approx(lowest["drop"], rel=0.02)
+
+
+def test_a_bulk_mix_states_each_subtypes_implied_density_and_flags_the_implausible():
+    from potatodem.workflows.common import mix_mass_check
+    from potatodem.workflows.repose import repose_mix
+
+    ds = load_dataset("dutch15")
+    checks = {row["subtype"]: row for row in mix_mass_check(ds, repose_mix(ds, SMOKE))}
+    assert set(checks) == set(SUBTYPES)
+    for row in checks.values():  # compared, never applied: the mix keeps 1200 kg/m3
+        assert not row["applied"] and row["density_used_kg_m3"] == 1200.0
+        assert row["within_tolerance"] == ("note" not in row)
+    assert checks["single_cut_normal"]["within_tolerance"]
+    # the generated specimens' masses and the assumed cut geometry disagree for a wedge
+    assert checks["triple_cut_wedge"]["implied_density_kg_m3"] < 1190 * 0.9

@@ -70,7 +70,8 @@ def mass_reconciliation(
     table's mean sizes (``sizes_from_table``) but, not being the tested piece's own
     weighing, is reported only. A weighed mass sets the deck's density to
     m / V(clump); one whose implied density leaves ``material.potato.density_range_kg_m3``
-    by more than ``material.potato.implied_density_tolerance_pct`` is refused in one line.
+    by more than ``material.potato.implied_density_tolerance_pct`` is refused in one line;
+    a compared one (not applied) is flagged (``within_tolerance``, ``note``).
     """
     density = float(dataset.get("material.potato.density_kg_m3"))
     low, high = (
@@ -109,7 +110,14 @@ def mass_reconciliation(
     implied = float(mass_g) / 1000 / clump_volume_m3
     out["implied_density_kg_m3"] = implied
     lo, hi = low * (1 - tolerance / 100), high * (1 + tolerance / 100)
-    if not lo <= implied <= hi:
+    out["within_tolerance"] = bool(lo <= implied <= hi)
+    if not out["within_tolerance"] and not applied:
+        out["note"] = (
+            f"the compared mass implies {implied:.0f} kg/m3, outside {low:g}-{high:g} kg/m3 by "
+            f"more than {tolerance:g} %: the clump's cut geometry (assumed) and the weighed "
+            "masses disagree; the dataset's density is used"
+        )
+    if not out["within_tolerance"] and applied:
         raise DatasetError(
             dataset.toml_path,
             f"the {specimen} clump ({clump_volume_m3 * 1e6:.1f} cm3 at the measured sizes) "
@@ -125,6 +133,23 @@ def mass_reconciliation(
         )
     if applied:
         out["density_used_kg_m3"] = implied
+    return out
+
+
+def mix_mass_check(dataset, mix) -> list[dict]:
+    """The weighed masses against a bulk mix: for each subtype's middle size class, the
+    mean weighed mass of its specimens-table rows and the density it implies for that
+    clump (reported, not applied: the mix keeps the dataset's density; flagged beyond the
+    tolerance, see :func:`mass_reconciliation`)."""
+    out = []
+    from_table = "specimens" in dataset.recordings
+    for entry in mix.entries:
+        if entry.scale != 1.0:
+            continue
+        check = mass_reconciliation(
+            dataset, entry.subtype, entry.volume_m3, sizes_from_table=from_table
+        )
+        out.append({"subtype": entry.subtype, **check})
     return out
 
 

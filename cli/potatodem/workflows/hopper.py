@@ -39,7 +39,7 @@ from potatodem.experiments import hopper
 from potatodem.materials import card_from_dataset, check_range
 from potatodem.presets import Preset
 from potatodem.shapes.mix import ClumpMix, mix_from_dataset
-from potatodem.workflows.common import run_provenance
+from potatodem.workflows.common import mix_mass_check, run_provenance
 
 RESULT = "result.json"
 DISCHARGE_PNG = "discharge-vs-voltage.png"
@@ -638,6 +638,7 @@ def validate_hopper(
         "test": "vibratory hopper validation (discharge time and mass flow per voltage)",
         "preset": preset.name,
         "rig": campaign.rig.describe(),
+        "mix_mass": mix_mass_check(campaign.dataset, campaign.mix),
         "geometry": {
             **{k: v for k, v in vars(campaign.rig).items()},
             "track_turns": campaign.rig.shape().turns,

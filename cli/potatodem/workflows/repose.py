@@ -48,7 +48,7 @@ from potatodem.materials import MaterialCard, card_from_dataset, check_range
 from potatodem.plots import pareto_plot
 from potatodem.presets import Preset
 from potatodem.shapes.mix import ClumpMix, mix_from_dataset
-from potatodem.workflows.common import material_card_text, run_provenance
+from potatodem.workflows.common import material_card_text, mix_mass_check, run_provenance
 
 # the study's six contact factors: id → (name, card property, pair)
 FACTORS = {
@@ -553,6 +553,7 @@ def calibrate_repose(
         "held": held,
         "base_values": {n: {"value": base[n], "source": sources[n]} for n in FACTORS},
         "rig": rig.geometry.describe(rig.mix),
+        "mix_mass": mix_mass_check(dataset, rig.mix),
         "geometry": asdict(rig.geometry),
         "spheres_per_clump": preset.repose_clump_spheres,
         "preset": preset.name,
