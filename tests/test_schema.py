@@ -3,8 +3,12 @@ mistakes (a typo, a kitchen face, a rebound above its release) are one line, exi
 
 from __future__ import annotations
 
+import ast
+import functools
+import io
 import re
 import shutil
+import tokenize
 from pathlib import Path
 
 import pytest
@@ -17,21 +21,39 @@ from potatodem.errors import DatasetError, PotatodemError
 PACKAGE = Path(schema.__file__).parent
 README = PACKAGE.parents[1] / "README.md"
 
-# (key, reader) pairs of issue 19's new keys whose reader another change is adding right now:
-# accepted while the reader does not name the key yet.
-PENDING = {
-    ("tests.drop.face_down", "diagnosis.drop_model"),
-    ("tests.drop.release_tilt_deg", "diagnosis.drop_model"),
-    ("tests.drop.release_tilt_sd_deg", "diagnosis.drop_model"),
-    ("tests.drop.rotation", "diagnosis.drop_model"),
-    ("tests.drop.tracked_point", "diagnosis.recordings"),
-}
+# (key, reader) pairs whose reader another change is adding: accepted while the reader does
+# not name the key yet (none left).
+PENDING: set[tuple[str, str]] = set()
 
 
+def code_of(text: str) -> str:
+    """Python source without its docstrings and comments: what runs, not what is said."""
+    lines = text.splitlines(keepends=True)
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            first = node.body[0] if node.body else None
+            if (
+                isinstance(first, ast.Expr)
+                and isinstance(first.value, ast.Constant)
+                and isinstance(first.value.value, str)
+            ):
+                for i in range(first.lineno - 1, first.end_lineno):
+                    lines[i] = "\n"
+    kept = "".join(lines)
+    out = kept.splitlines(keepends=True)
+    tokens = tokenize.generate_tokens(io.StringIO(kept).readline)
+    for token in tokens:
+        if token.type == tokenize.COMMENT:
+            row, col = token.start
+            out[row - 1] = out[row - 1][:col] + "\n"
+    return "".join(out)
+
+
+@functools.cache
 def source_of(reader: str) -> str:
     path = PACKAGE / (reader.replace(".", "/") + ".py")
     assert path.is_file(), f"reader {reader!r} is no module of potatodem"
-    return path.read_text()
+    return code_of(path.read_text())
 
 
 def mentions(text: str, key: schema.Key) -> bool:

@@ -306,7 +306,7 @@ KEYS: tuple[Key, ...] = (
     Key("dataset.source", STRING, "where the numbers come from", ("report",)),
     Key("dataset.description", STRING, "what the dataset holds", ("report",)),
     # [material.*]
-    Key("material", TABLE, "bulk material values", ("datasets",), default=REQUIRED),
+    Key("material", TABLE, "bulk material values", ("materials",), default=REQUIRED),
     Key("material.potato", TABLE, "the tuber's flesh", ("materials",), default=REQUIRED),
     Key(
         "material.potato.density_kg_m3",
@@ -509,13 +509,13 @@ KEYS: tuple[Key, ...] = (
     Key("tests", TABLE, "one table per laboratory test", ("datasets",)),
     # [tests.drop]
     *_test_keys("drop"),
-    _specimen_key("drop", ("workflows.restitution", "diagnosis.drop_model")),
-    _face_key("drop", ("workflows.common", "workflows.restitution", "diagnosis.drop_model")),
+    _specimen_key("drop", ("workflows.common", "workflows.restitution")),
+    _face_key("drop", ("workflows.common", "workflows.restitution")),
     Key(
         f"{_DROP}.release_tilt_deg",
         NUMBER,
         "tilt of the face-down normal from vertical at release",
-        ("workflows.restitution", "diagnosis.drop_model"),
+        ("workflows.restitution",),
         unit="°",
         default=0,
         range="[0, 90]",
@@ -524,7 +524,7 @@ KEYS: tuple[Key, ...] = (
         f"{_DROP}.release_tilt_sd_deg",
         NUMBER,
         "spread (sd) of the release tilt over the trials",
-        ("workflows.restitution", "diagnosis.drop_model"),
+        ("workflows.restitution",),
         unit="°",
         default=0,
         range=">= 0",
@@ -550,7 +550,7 @@ KEYS: tuple[Key, ...] = (
         f"{_DROP}.tracked_point",
         STRING,
         "the point a camera track follows: the centroid or the lowest point of the piece",
-        ("diagnosis.recordings",),
+        ("diagnosis.drop_model",),
         default="centroid",
         choices=("centroid", "lowest"),
     ),
@@ -715,14 +715,14 @@ KEYS: tuple[Key, ...] = (
     ),
     # [tests.incline]
     *_test_keys("incline"),
-    _specimen_key("incline", ("workflows.friction", "diagnosis.incline_diag")),
+    _specimen_key("incline", ("workflows.common", "workflows.friction")),
     _face_key("incline", ("workflows.common", "workflows.friction")),
     Key(
         f"{_INC}.rotation",
         STRING,
         '"locked" (held from rolling) or "free", in the sliding test; the rolling test is '
         "always free",
-        ("workflows.common", "workflows.friction"),
+        ("workflows.common", "workflows.friction", "diagnosis.incline_diag"),
         default="locked",
         choices=("locked", "free"),
         via=_ROTATION_VIA,
