@@ -116,7 +116,7 @@ class Key:
             return None if isinstance(value, bool) else f"must be true or false, got {value!r}"
         if kind == STRINGS:
             if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-                return f"must be a list of strings (column names), got {value!r}"
+                return f"must be a list of column names (strings), got {value!r}"
             return None
         if kind in (NUMBER, INTEGER):
             return self._check_number(value)
