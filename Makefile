@@ -113,9 +113,10 @@ TEST_WORKERS ?= auto
 test: setup browser
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
-# Only the tests that run the real LIGGGHTS binary on small decks.
+# Only the tests that run the real LIGGGHTS binary on small decks, with the full deck-size
+# sweep (marked sweep, which the default selection leaves out).
 smoke: setup
-	$(BIN)/python -m pytest -m liggghts
+	$(BIN)/python -m pytest -m "liggghts or sweep"
 
 lint: setup
 	$(BIN)/ruff check .

@@ -218,6 +218,21 @@ def _mean_volume(mix: ClumpMix) -> float:
     return sum(e.number_fraction * e.volume_m3 for e in mix.entries) / total
 
 
+def _fill_radius(inner_radius_m: float, bounding_m: float) -> float:
+    """Radius of the loading region in the track-free middle.
+
+    ``insert/rate/region ... all_in yes`` keeps every clump's bounding sphere inside the
+    region, so ``inner - clearance`` is all a clump needs to stay clear of the track. The
+    region keeps the narrower ``inner - bounding - clearance`` wherever that still holds a
+    clump (the bundled dataset's bowls, whose decks stay as they were); a large piece in a
+    small bowl (an 80 mm piece in the smoke preset's 300 mm bowl) gets the wider one.
+    """
+    narrow = inner_radius_m - bounding_m - WALL_CLEARANCE_M
+    if narrow >= 1.05 * bounding_m:
+        return narrow
+    return inner_radius_m - WALL_CLEARANCE_M
+
+
 def spheres_per_clump(mix: ClumpMix) -> int:
     counts = {e.clump.n_spheres for e in mix.entries}
     if len(counts) != 1:
@@ -271,7 +286,7 @@ def hopper_spec(
     check_range("torsion phase lag (deg)", phase_lag_deg, -180.0, 180.0)
     shape = rig.shape()
     bounding = bounding_radius_m or mix.max_bounding_radius_m()
-    fill_radius = shape.inner_radius_m - bounding - WALL_CLEARANCE_M
+    fill_radius = _fill_radius(shape.inner_radius_m, bounding)
     if fill_radius < 1.05 * bounding:
         raise PotatodemError(
             f"the track-free middle of a {rig.diameter_m * 1000:.0f} mm bowl is too narrow to "
