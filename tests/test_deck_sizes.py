@@ -10,11 +10,10 @@ rotation that takes the template's spheres onto the dumped ones, must point down
 also tells cut1 from cut2). Pile, repose and hopper: a mix of the extreme pieces through the
 deck's insertion phase, every clump in.
 
-The drop runs are the real deck plus ``dump_modify types first yes`` (the deck's
-``types.txt`` is otherwise written only at the run's end); the tilting plane and the bulk
-decks run a copy cut after the settled pose or the insertion. The subset ``make test``
-runs (three pieces, one mix) takes about a minute; the whole sweep is marked ``sweep``
-(``make smoke``; ``pytest -m sweep``) and takes several minutes once its clumps are built
+The drop runs are the real deck (its ``types.txt`` holds the pose at release first); the
+tilting plane and the bulk decks run a copy cut after the settled pose or the insertion.
+The subset ``make test`` runs (three pieces, one mix) takes about a minute; the whole
+sweep is marked ``sweep`` (``make smoke``; ``pytest -m sweep``) and takes several minutes once its clumps are built
 (about 6 minutes the first time, then cached).
 """
 
@@ -84,11 +83,6 @@ DEFAULT_CASES = (
 KNOWN_FAILURES: dict[tuple[str, str, str, str], str] = {
     ("triple_cut_wedge", "80x0.3", "cut2", "incline"): "the 10-sphere clump topples off its "
     "cut2 face on the level plate (its kinetic energy grows through the 2 s settle)",
-    **{
-        ("triple_cut_wedge", "80x0.3", face, "drop"): "drop_spec: the 0.2 mm slack of the "
-        "insertion slab plus LIGGGHTS's Monte Carlo centre of mass release it 0.220 mm low"
-        for face in ("cut", "cut1")
-    },
 }
 
 
@@ -207,15 +201,6 @@ def assert_face_down(p: dict, face: str, tilt_limit_deg: float, where: str) -> N
 # -- the decks as run here ----------------------------------------------------------------
 
 
-def _drop_with_release_pose(spec: RunSpec) -> RunSpec:
-    """The drop deck, its ``types.txt`` also written at the release step."""
-    deck, n = re.subn(
-        r"^(dump types .*)$", r"\1\ndump_modify types first yes", spec.deck, flags=re.M
-    )
-    assert n == 1, "the drop deck's types dump has moved"
-    return replace(spec, deck=deck, extractor=spec.extractor + " +release pose")
-
-
 def _cut_after(spec: RunSpec, pattern: str, tail: str, extract, extractor: str) -> RunSpec:
     """``spec``'s deck up to the line matching ``pattern`` (regex), then ``tail``."""
     match = re.search(pattern, spec.deck, flags=re.M)
@@ -282,9 +267,7 @@ class PieceRuns:
                 turned = orient(clump, face)
                 for h in RELEASE_HEIGHTS_M:
                     label = f"drop {subtype} {size} {face} {h * 1000:g} mm"
-                    specs.append(
-                        _drop_with_release_pose(drop.drop_spec(self.card, turned, h, SMOKE, label))
-                    )
+                    specs.append(drop.drop_spec(self.card, turned, h, SMOKE, label))
                     index.append(("drop", face, h, turned))
                 label = f"incline {subtype} {size} {face}"
                 specs.append(

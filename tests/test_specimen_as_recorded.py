@@ -50,7 +50,12 @@ def lowest_types(dump_text: str, band_m: float = 0.001) -> list[int]:
     lines = dump_text.splitlines()
     at = next(i for i, line in enumerate(lines) if line.startswith("ITEM: ATOMS"))
     header = lines[at].split()[2:]
-    rows = np.array([[float(x) for x in line.split()] for line in lines[at + 1 :] if line])
+    frame = []  # the first frame: the pose at release (drop) or when settled (incline)
+    for line in lines[at + 1 :]:
+        if line.startswith("ITEM:"):
+            break
+        frame.append([float(x) for x in line.split()])
+    rows = np.array(frame)
     bottom = rows[:, header.index("z")] - rows[:, header.index("radius")]
     low = bottom <= bottom.min() + band_m
     return rows[low, header.index("type")].astype(int).tolist()

@@ -25,10 +25,8 @@ from potatodem.shapes import Clump
 GRAVITY_M_S2 = 9.81
 PLATE_SIZE_M = 0.4
 PLATE_MESH = "plate_400mm.stl"  # geometry.plate(PLATE_SIZE_M, PLATE_SIZE_M), shipped
-RELEASE_TOLERANCE_M = 0.0002  # slack of the insertion slab around the bounding sphere
-# the box reaches this far below the plate, or further when the insertion slab does
-BOX_FLOOR_M = -0.02
-BOX_MARGIN_M = 0.005
+RELEASE_TOLERANCE_M = 0.0002  # thickness of the slab the centre of mass is inserted in
+BOX_FLOOR_M = -0.02  # the box reaches this far below the plate
 EXTRACTOR = "drop/1"
 BOUNCES_EXTRACTOR = "drop-bounces/1"
 SEEDS = {"seed_template": 15485863, "seed_distribution": 15485867, "seed_insert": 32452843}
@@ -38,11 +36,12 @@ SEEDS = {"seed_template": 15485863, "seed_distribution": 15485867, "seed_insert"
 class DropGeometry:
     """Where the clump's centre of mass sits above its lowest point, and its reach.
 
-    ``insert/pack ... all_in yes`` keeps a sphere of LIGGGHTS's bounding radius, centred
-    on the centre of mass, inside the insertion region (checked: a slab centred that
-    way releases within 0.1 mm of the nominal height). LIGGGHTS's bounding radius is,
-    to 0.01 mm, the smallest sphere enclosing all of the clump's spheres, found here by
-    direct minimisation.
+    The decks insert the centre of mass into a thin slab (``all_in no``) at
+    ``com_above_lowest_m`` over the release gap. The bounding radius, the smallest sphere
+    enclosing all of the clump's spheres (found by direct minimisation), sizes the box;
+    LIGGGHTS's own estimate of it is randomised and may come out larger, which is why the
+    slab is not shrunk by it (``all_in yes`` refused round pieces: "Unable to calculate
+    region volume").
     """
 
     com_above_lowest_m: float
@@ -101,7 +100,10 @@ def drop_spec(
     n_steps = int(math.ceil((2.0 * fall_s * int(bounces) + 0.05) / dt))
     print_every = max(1, int(round(preset.output_interval_s / dt)))
     centre_z = release_height_m + shape.com_above_lowest_m
-    half = shape.bounding_radius_m + RELEASE_TOLERANCE_M
+    # the centre of mass is placed in a thin slab (all_in no); a slab of the bounding
+    # sphere's thickness with all_in yes fails when LIGGGHTS's own bounding radius (a
+    # randomised estimate) exceeds the exact one by more than the slack
+    half = RELEASE_TOLERANCE_M / 2.0
     reach = PLATE_SIZE_M / 4.0
     top = centre_z + 2.0 * shape.bounding_radius_m + 0.05
     context = {
@@ -110,9 +112,7 @@ def drop_spec(
             PLATE_SIZE_M / 2 + 0.05,
             -PLATE_SIZE_M / 2 - 0.05,
             PLATE_SIZE_M / 2 + 0.05,
-            # the insertion slab is the bounding sphere's: for a low release of a long
-            # piece it reaches below the plate, and the box must hold it
-            min(BOX_FLOOR_M, centre_z - half - BOX_MARGIN_M),
+            box_floor_m(centre_z, shape.bounding_radius_m, BOX_FLOOR_M),
             top,
         ],
         "n_types": len(ATOM_TYPES),
@@ -161,6 +161,15 @@ def drop_spec(
     )
 
 
+def box_floor_m(centre_z_m: float, bounding_radius_m: float, floor_m: float) -> float:
+    """The box's floor: ``floor_m`` below the plate, or lower, so that the inserted centre of
+    mass lies a bounding radius inside the box, with a margin for LIGGGHTS's own (larger)
+    estimate of it (insert/pack rejects every position nearer a box border than that)."""
+    return min(floor_m, centre_z_m - BOUNDING_MARGIN * bounding_radius_m - 0.005)
+
+
+# LIGGGHTS's randomised bounding radius over the exact one, at most (with room to spare)
+BOUNDING_MARGIN = 1.25
 STIFFNESS_KEYS = ("kn", "kt", "gamman", "gammat")
 
 

@@ -40,23 +40,21 @@ import numpy as np
 from potatodem import engine
 from potatodem.campaign import RunSpec
 from potatodem.errors import DatasetError, EngineError, PotatodemError
-from potatodem.experiments.drop import DropGeometry
+from potatodem.experiments.drop import DropGeometry, box_floor_m
 from potatodem.materials import ATOM_TYPES, MaterialCard, check_range
 from potatodem.presets import Preset
 from potatodem.shapes import Clump
 
 GRAVITY_M_S2 = 9.81
 EXTRACTOR = "incline/1"
-# slack of the insertion slab around the bounding sphere (as in the drop test)
+# thickness of the slab the centre of mass is inserted in (as in the drop test)
 RELEASE_TOLERANCE_M = 0.0002
 # nominal gap under the clump at insertion: it falls this far onto the plate
 RELEASE_GAP_M = 2 * RELEASE_TOLERANCE_M
 # the clump's centre lands anywhere within this of the origin (the plate has no edges);
 # LIGGGHTS refuses an insertion region of too small a volume
 INSERT_SPREAD_M = 0.01
-# the box reaches this far below the plate, or further when the insertion slab does
-BOX_FLOOR_M = -0.01
-BOX_MARGIN_M = 0.005
+BOX_FLOOR_M = -0.01  # the box reaches this far below the plate
 # decay time of the viscous drag applied while the clump settles (removed before the tilt)
 SETTLE_DAMPING_TIME_S = 0.01
 # how often the deck checks the onset rule to end the run; the onset itself is read from
@@ -229,19 +227,18 @@ def incline_spec(
     tilt_s = protocol.time_to_angle_s(protocol.max_angle_deg)
     tilt_rounds = int(math.ceil(tilt_s / (check_steps * dt)))
     centre_z = RELEASE_GAP_M + shape.com_above_lowest_m
-    half = shape.bounding_radius_m + RELEASE_TOLERANCE_M
-    side = half + INSERT_SPREAD_M
-    reach = side + 0.05
+    # the centre of mass is placed in a thin slab (all_in no: see the drop test)
+    half = RELEASE_TOLERANCE_M / 2.0
+    side = INSERT_SPREAD_M
+    reach = side + shape.bounding_radius_m + 0.05
     context = {
-        # the insertion slab is the bounding sphere's: for a flat piece or one resting on a
-        # cut face it reaches below the plate, and the box must hold it
         "box": [
             -reach,
             reach,
             -reach,
             reach,
-            min(BOX_FLOOR_M, centre_z - half - BOX_MARGIN_M),
-            centre_z + 2 * half + 0.02,
+            box_floor_m(centre_z, shape.bounding_radius_m, BOX_FLOOR_M),
+            centre_z + 2 * shape.bounding_radius_m + 0.02,
         ],
         "n_types": len(ATOM_TYPES),
         "neighbor_skin_m": 0.003,

@@ -1,7 +1,9 @@
 """Which face of a cut piece faces down, as the laboratory test placed or released it.
 
-A piece's faces are named ``skin`` (the rounded side opposite the canonical frame's +z:
-how a single-cut piece lies on its skin, cut face up), ``cut1``, ``cut2``, ``cut3`` (the
+A piece's faces are named ``skin`` (its rounded back: down is opposite the area-weighted
+mean of its cut faces' outward normals, so a single-cut piece lies on its skin with the cut
+face up, and a sector or a wedge on the arc of skin opposite its cuts, not on the edge
+where they meet), ``cut1``, ``cut2``, ``cut3`` (the
 subtype's cut planes in :data:`potatodem.shapes.library.SUBTYPES` order) and ``cut`` (its
 largest cut face; the only one of a single-cut piece). :func:`orient` turns a clump so that
 the named face's outward normal points straight down, then tilts it by ``tilt_deg`` about
@@ -60,9 +62,16 @@ def cut_face_areas_m2(solid: CutSolid, n: int = 200_000, seed: int = 5) -> list[
 
 
 def face_normal(solid: CutSolid, face: str) -> np.ndarray:
-    """Outward unit normal of ``face`` in the solid's canonical frame."""
+    """Outward unit normal of ``face`` in the solid's canonical frame (for the skin, the
+    direction of its back: opposite the area-weighted mean cut normal)."""
     if face == SKIN:
-        return DOWN.copy()
+        if len(solid.cuts) == 1:  # exact: the single cut's normal, no sampling
+            return -solid.cuts[0].unit_normal()
+        if not solid.cuts:
+            return DOWN.copy()
+        areas = cut_face_areas_m2(solid)
+        mean = sum(a * cut.unit_normal() for a, cut in zip(areas, solid.cuts, strict=True))
+        return -mean / np.linalg.norm(mean)
     if not solid.cuts:
         raise PotatodemError(f"a piece without cuts has no face {face!r}")
     if face == LARGEST_CUT:
@@ -109,12 +118,13 @@ def orientation(solid: CutSolid, face: str = SKIN, tilt_deg: float = 0.0) -> np.
 
 def orient(clump: Clump, face: str = SKIN, tilt_deg: float = 0.0) -> Clump:
     """``clump`` turned to rest on ``face``, tilted by ``tilt_deg``; the clump itself when
-    that is the pose it was built in (skin down, no tilt), so existing decks stay the same."""
-    if face == SKIN and not tilt_deg:
-        return clump
+    that is the pose it was built in (a single-cut normal piece skin down, no tilt)."""
     if not -90.0 <= tilt_deg <= 90.0:
         raise PotatodemError(f"a release tilt must lie within ±90°, got {tilt_deg:g}°")
-    return clump.rotated(orientation(clump.solid, face, tilt_deg))
+    rotation = orientation(clump.solid, face, tilt_deg)
+    if np.array_equal(rotation, np.eye(3)):
+        return clump
+    return clump.rotated(rotation)
 
 
 def down_face(clump: Clump, positions_m: np.ndarray, band_m: float) -> dict:
