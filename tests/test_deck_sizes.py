@@ -13,8 +13,8 @@ deck's insertion phase, every clump in.
 The drop runs are the real deck (its ``types.txt`` holds the pose at release first); the
 tilting plane and the bulk decks run a copy cut after the settled pose or the insertion.
 The subset ``make test`` runs (three pieces, one mix) takes about a minute; the whole
-sweep is marked ``sweep`` (``make smoke``; ``pytest -m sweep``) and takes several minutes once its clumps are built
-(about 6 minutes the first time, then cached).
+sweep is marked ``sweep`` (``make smoke``; ``pytest -m sweep``) and takes several minutes
+once its clumps are built (about 6 minutes the first time, then cached).
 """
 
 from __future__ import annotations
