@@ -236,3 +236,39 @@ def test_a_bulk_mix_states_each_subtypes_implied_density_and_flags_the_implausib
     assert checks["single_cut_normal"]["within_tolerance"]
     # the generated specimens' masses and the assumed cut geometry disagree for a wedge
     assert checks["triple_cut_wedge"]["implied_density_kg_m3"] < 1190 * 0.9
+
+
+def test_a_release_tilt_spread_is_three_gauss_hermite_drops_with_its_mean_and_variance():
+    tilts = drop.release_tilts(10.0, 4.0)
+    weights = np.array([w for _, w in tilts])
+    angles = np.array([t for t, _ in tilts])
+    assert weights.sum() == pytest.approx(1.0)
+    assert weights @ angles == pytest.approx(10.0)
+    assert weights @ (angles - 10.0) ** 2 == pytest.approx(16.0)
+    assert drop.release_tilts(10.0, 0.0) == [(10.0, 1.0)]
+
+
+@pytest.mark.liggghts
+def test_a_tilted_release_falls_at_the_stated_gap_turned_by_the_tilt(tmp_path):
+    from test_deck_sizes import _rotation
+
+    recorded = specimen_as_recorded(load_dataset("dutch15"), "drop", SMOKE, face="cut")
+    tilted, _ = recorded.posed(30.0)
+    card = card_from_dataset(load_dataset("dutch15"))
+    spec = drop.drop_spec(card, tilted, 0.05, SMOKE, "cut down, tilted 30°")
+    (run,) = execute(RunStore(tmp_path / "runs"), [spec], 1, lambda line: None)
+    assert run.result["observables"]["release_gap_mm"] == pytest.approx(50.0, abs=0.2)
+    lines = (run.run_dir / "types.txt").read_text().splitlines()
+    at = next(i for i, line in enumerate(lines) if line.startswith("ITEM: ATOMS"))
+    header = lines[at].split()[2:]
+    frame = []
+    for line in lines[at + 1 :]:
+        if line.startswith("ITEM:"):
+            break
+        frame.append([float(x) for x in line.split()])
+    frame = np.array(frame)[np.argsort(np.array(frame)[:, header.index("id")])]
+    placed = frame[:, [header.index(k) for k in ("x", "y", "z")]]
+    rotation, misfit = _rotation(recorded.clump.centres_m, placed)
+    assert misfit < 1e-5
+    angle = np.degrees(np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1, 1)))
+    assert angle == pytest.approx(30.0, abs=0.5)

@@ -206,11 +206,18 @@ class DropRig:
                     dataset, "drop", preset, face=face, mass_g=mass_g, size=size
                 )
         self.card = drop_card(dataset).with_density(primary.density_kg_m3)
-        self.clump, self.clump_info = primary.clump, primary.describe()
-        self.shapes = {
-            face: drop.DropGeometry.of(sp.clump, sp.com_m) for face, sp in self.specimens.items()
-        }
-        self.shape = self.shapes[self.primary]
+        # the release tilt with its spread: each drop of the grid is the weighted mean of
+        # the Gauss-Hermite tilts, as in the calibration
+        self.tilt_deg = float(dataset.get("tests.drop.release_tilt_deg", 0.0))
+        self.tilt_sd_deg = float(dataset.get("tests.drop.release_tilt_sd_deg", 0.0))
+        self.tilts = drop.release_tilts(self.tilt_deg, self.tilt_sd_deg)
+        self.poses = {}
+        for face, sp in self.specimens.items():
+            for tilt, _ in self.tilts:
+                clump, com = sp.posed(tilt)
+                self.poses[face, tilt] = (clump, drop.DropGeometry.of(clump, com))
+        self.clump, self.shape = self.poses[self.primary, self.tilt_deg]
+        self.clump_info = primary.describe()
 
     def spec(
         self,
@@ -219,22 +226,26 @@ class DropRig:
         height_m: float,
         label: str | None = None,
         face: str | None = None,
+        tilt: float | None = None,
     ):
         face = face or self.primary
+        tilt = self.tilt_deg if tilt is None else tilt
         card, stiffness = self.card, None
         if model is BASE:
             card = card.with_pair("restitution", "potato", "steel", float(theta))
         else:
             stiffness = stiffness_constants(card, theta)
         specimen = self.specimens[face]
+        clump, shape = self.poses[face, tilt]
         tag = "" if face == self.primary and face == "skin" else f", {face} down"
+        tag += f", tilt {tilt:+.1f}°" if tilt else ""
         return drop.drop_spec(
             card,
-            specimen.clump,
+            clump,
             float(height_m),
             self.preset,
             label=label or f"drop {height_m * 1000:.0f} mm, {model.describe(theta)}{tag}",
-            geometry_=self.shapes[face],
+            geometry_=shape,
             bounces=BOUNCES,
             stiffness=stiffness,
             rotation_locked=specimen.rotation == "locked",
@@ -251,6 +262,9 @@ class DropRig:
             "faces_down": list(self.specimens),
             "primary_face": self.primary,
             "rotation": primary.rotation,
+            "release_tilt_deg": self.tilt_deg,
+            "release_tilt_sd_deg": self.tilt_sd_deg,
+            "drops_per_release": [{"tilt_deg": t, "weight": w} for t, w in self.tilts],
             "tracked_point": self.tracked_point,
             "plate_friction": self.card.pair("friction", "potato", "steel"),
             "dimensions_mm": primary.info["dimensions_mm"],
@@ -267,19 +281,30 @@ class DropRig:
             raise ValueError("a drop grid needs at least two release heights")
         theta = np.array(model.grid, dtype=float)
         faces = list(self.specimens)
-        specs = [self.spec(model, th, h, face=f) for f in faces for th in theta for h in heights]
+        cases = [(f, t, w) for f in faces for t, w in self.tilts]
+        specs = [
+            self.spec(model, th, h, face=f, tilt=t)
+            for f, t, _ in cases
+            for th in theta
+            for h in heights
+        ]
         outcomes = self.run(specs)
-        per_face = len(theta) * len(heights)
+        per_case = len(theta) * len(heights)
         grids = {}
-        for n, face in enumerate(faces):
-            values = {c: np.empty((len(theta), len(heights))) for c in COMPONENTS}
-            mine = outcomes[n * per_face : (n + 1) * per_face]
-            for k, outcome in enumerate(mine):
-                i, j = divmod(k, len(heights))
-                obs = observe(outcome, heights[j], camera, self.tracked_point)
-                for c in COMPONENTS:
-                    values[c][i, j] = obs[c]
-            grids[face] = Grid(model, heights, theta, values, [o.run_dir.name for o in mine])
+        for face in faces:
+            values = {c: np.zeros((len(theta), len(heights))) for c in COMPONENTS}
+            runs = []
+            for n, (f, _, weight) in enumerate(cases):
+                if f != face:
+                    continue
+                mine = outcomes[n * per_case : (n + 1) * per_case]
+                runs += [o.run_dir.name for o in mine]
+                for k, outcome in enumerate(mine):
+                    i, j = divmod(k, len(heights))
+                    obs = observe(outcome, heights[j], camera, self.tracked_point)
+                    for c in COMPONENTS:
+                        values[c][i, j] += weight * obs[c]
+            grids[face] = Grid(model, heights, theta, values, runs)
         if len(grids) == 1:
             return grids[self.primary]
         return FaceGrids(grids, self.primary)

@@ -62,6 +62,23 @@ class DropGeometry:
         return cls(com_above_lowest_m=float(com_m[2] - lowest), bounding_radius_m=float(best.fun))
 
 
+# Gauss-Hermite nodes (in sd) and weights of a normal release tilt: the rebound averaged
+# over the tilt distribution, exact for a rebound quadratic in the tilt
+TILT_NODES_SD = (-math.sqrt(3.0), 0.0, math.sqrt(3.0))
+TILT_WEIGHTS = (1.0 / 6.0, 2.0 / 3.0, 1.0 / 6.0)
+
+
+def release_tilts(mean_deg: float, sd_deg: float) -> list[tuple[float, float]]:
+    """(tilt, weight) of the drops that stand for one release: one drop at the mean tilt,
+    or three Gauss-Hermite drops when the experimenter gives a spread."""
+    if not sd_deg:
+        return [(float(mean_deg), 1.0)]
+    return [
+        (float(mean_deg + node * sd_deg), weight)
+        for node, weight in zip(TILT_NODES_SD, TILT_WEIGHTS, strict=True)
+    ]
+
+
 def drop_spec(
     card: MaterialCard,
     clump: Clump,

@@ -42,23 +42,6 @@ class SweepPoint:
     observables: dict
 
 
-# Gauss-Hermite nodes (in sd) and weights of a normal release tilt: the rebound averaged
-# over the tilt distribution, exact for a rebound quadratic in the tilt
-TILT_NODES_SD = (-math.sqrt(3.0), 0.0, math.sqrt(3.0))
-TILT_WEIGHTS = (1.0 / 6.0, 2.0 / 3.0, 1.0 / 6.0)
-
-
-def release_tilts(mean_deg: float, sd_deg: float) -> list[tuple[float, float]]:
-    """(tilt, weight) of the drops that stand for one release: one drop at the mean tilt,
-    or three Gauss-Hermite drops when the experimenter gives a spread."""
-    if not sd_deg:
-        return [(float(mean_deg), 1.0)]
-    return [
-        (float(mean_deg + node * sd_deg), weight)
-        for node, weight in zip(TILT_NODES_SD, TILT_WEIGHTS, strict=True)
-    ]
-
-
 class DropCampaign:
     """Drop runs at one release height for the given restitutions, through the run store.
 
@@ -217,7 +200,7 @@ def calibrate_tuber_steel(
     card = card.with_density(recorded.density_kg_m3)
     tilt_deg = float(dataset.get("tests.drop.release_tilt_deg", 0.0))
     tilt_sd_deg = float(dataset.get("tests.drop.release_tilt_sd_deg", 0.0))
-    tilts = release_tilts(tilt_deg, tilt_sd_deg)
+    tilts = drop.release_tilts(tilt_deg, tilt_sd_deg)
     campaign = DropCampaign(store, card, recorded, preset, workers, report, tilts=tilts)
     height_m = height_mm / 1000.0
     notes: list[str] = []
