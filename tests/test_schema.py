@@ -19,7 +19,7 @@ from potatodem.datasets import bundled_root, load_dataset
 from potatodem.errors import DatasetError, PotatodemError
 
 PACKAGE = Path(schema.__file__).parent
-README = PACKAGE.parents[1] / "README.md"
+REFERENCE = PACKAGE.parents[1] / "docs" / "dataset.md"
 
 # (key, reader) pairs whose reader another change is adding: accepted while the reader does
 # not name the key yet (none left).
@@ -199,10 +199,10 @@ def test_dutch15_loads_with_every_key_known():
     assert len(dataset.warnings) == 3 and all("momentum" in w for w in dataset.warnings)
 
 
-def test_the_readme_reference_is_the_schema():
-    text = README.read_text()
+def test_the_dataset_reference_is_the_schema():
+    text = REFERENCE.read_text()
     assert schema.readme_block(text) == schema.markdown_reference(), (
-        "README.md is stale: run `python -m potatodem.schema README.md`"
+        "docs/dataset.md is stale: run `python -m potatodem.schema docs/dataset.md`"
     )
     for key in schema.KEYS:
         if key.type != schema.TABLE:

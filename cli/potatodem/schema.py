@@ -5,8 +5,8 @@ the stages that read it.
 (an unknown or misspelt key, a wrong type or a value out of range is one
 :class:`~potatodem.errors.DatasetError` naming the file, line and key), and
 :meth:`potatodem.datasets.Dataset.get` refuses a key that is not here (a programming error).
-The README's "Dataset format" reference is :func:`markdown_reference`; ``python -m
-potatodem.schema README.md`` rewrites it there, between ``<!-- schema:begin -->`` and
+The dataset reference (docs/dataset.md) is :func:`markdown_reference`; ``python -m
+potatodem.schema docs/dataset.md`` rewrites it there, between ``<!-- schema:begin -->`` and
 ``<!-- schema:end -->``.
 
 A key's ``path`` is dotted; a part ``<name>`` stands for any name (a specimen, an assumed
@@ -57,7 +57,7 @@ FACES = ("skin", "cut", "cut1", "cut2", "cut3")
 # The tests a [tests.<test>] table may describe.
 TESTS = ("drop", "pendulum", "incline", "repose", "specimen_classes", "specimens", "hopper")
 
-# Markers of the generated block in README.md.
+# Markers of the generated block in docs/dataset.md.
 BEGIN = "<!-- schema:begin -->"
 END = "<!-- schema:end -->"
 
@@ -1286,7 +1286,7 @@ def _allowed(key: Key) -> str:
 
 
 def markdown_reference() -> str:
-    """The README's reference table of every ``dataset.toml`` key (and the trial files)."""
+    """The reference table of every ``dataset.toml`` key (and the trial files)."""
     lines = [
         "| key | type (unit) | allowed | default | read by | meaning |",
         "|---|---|---|---|---|---|",
@@ -1327,12 +1327,12 @@ def rewrite_readme(path: Path) -> bool:
 
 
 def readme_block(text: str) -> str:
-    """The generated block of a README text (between the markers, without them)."""
+    """The generated block of a Markdown text (between the markers, without them)."""
     start, stop = text.index(BEGIN) + len(BEGIN), text.index(END)
     return text[start:stop].lstrip("\n")
 
 
-if __name__ == "__main__":  # python -m potatodem.schema README.md
-    target = Path(sys.argv[1] if len(sys.argv) > 1 else "README.md")
+if __name__ == "__main__":  # python -m potatodem.schema docs/dataset.md
+    target = Path(sys.argv[1] if len(sys.argv) > 1 else "docs/dataset.md")
     changed = rewrite_readme(target)
     print(f"{target}: {'rewritten' if changed else 'up to date'}")
