@@ -13,14 +13,24 @@ pytestmark = pytest.mark.liggghts
 
 
 def test_frictionless_sphere_with_e_07_rebounds_to_e_squared_of_350_mm(tmp_path):
-    spec = drop.drop_spec(
-        study_card(restitution=0.7), one_sphere(0.014), 0.35, get_preset("quick"), label="sphere"
-    )
-    out = RunStore(tmp_path).run(spec).result["observables"]
-    rebound = drop.rebound_at_nominal(out, 0.35)
-    assert rebound == pytest.approx(0.7**2 * 350.0, rel=0.01)
-    assert out["release_gap_mm"] == pytest.approx(350.0, abs=0.3)
-    assert out["impact_speed_m_s"] == pytest.approx((2 * 9.81 * 0.35) ** 0.5, rel=0.01)
+    # Where the first overlapping step falls within the contact moves a single drop's
+    # rebound by up to +-0.6 % (measured: 169.4-171.5 mm for releases 0.02 mm apart at
+    # 40 steps per contact): the rebound is averaged over four release phases, a quarter
+    # of the distance the sphere falls in one time step apart.
+    card, sphere, preset = study_card(restitution=0.7), one_sphere(0.014), get_preset("quick")
+    speed = (2 * 9.81 * 0.35) ** 0.5
+    step = drop.drop_spec(card, sphere, 0.35, preset, label="sphere").parameters["time_step_s"]
+    heights = [0.35 + k * speed * step / 4 for k in range(4)]
+    store = RunStore(tmp_path)
+    rebounds = []
+    for h in heights:
+        out = store.run(drop.drop_spec(card, sphere, h, preset, label="sphere")).result[
+            "observables"
+        ]
+        assert out["release_gap_mm"] == pytest.approx(h * 1000, abs=0.2)
+        assert out["impact_speed_m_s"] == pytest.approx((2 * 9.81 * h) ** 0.5, rel=0.01)
+        rebounds.append(drop.rebound_at_nominal(out, h) * 0.35 / h)
+    assert sum(rebounds) / 4 == pytest.approx(0.7**2 * 350.0, rel=0.01)
 
 
 def test_a_clump_rebounds_lower_than_a_sphere_with_the_same_pair_coefficient(tmp_path):

@@ -259,7 +259,7 @@ def test_replicate_rows_are_averaged(tmp_path):
             "rolling,12,,10\nsliding,95,,10\n",
             5,
             "critical_angle_deg_mean",
-            "outside (0, 90)",
+            "outside 0-90",
         ),
         (
             "mode,friction_coefficient_mean,friction_coefficient_sd,n\nsliding,-0.2,,10\n",

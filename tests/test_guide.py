@@ -233,11 +233,9 @@ def test_a_striker_rise_above_the_release_height_is_refused(tmp_path):
 
 
 def test_a_negative_rise_is_refused(tmp_path):
-    recording = write_recording(
-        tmp_path, ["60,50.6,1.2,1.14,0.028,5", "", "# x", "80,68.5,2.5,-1,0.05,5"]
-    )
+    # refused as the recording is read, before any workflow sees it
     with pytest.raises(DatasetError, match="negative") as caught:
-        workflow.pendulum_measurements(recording)
+        write_recording(tmp_path, ["60,50.6,1.2,1.14,0.028,5", "", "# x", "80,68.5,2.5,-1,0.05,5"])
     assert caught.value.line == 7  # blank and comment lines count
 
 
