@@ -27,12 +27,6 @@ PLATE_SIZE_M = 0.4
 PLATE_MESH = "plate_400mm.stl"  # geometry.plate(PLATE_SIZE_M, PLATE_SIZE_M), shipped
 RELEASE_TOLERANCE_M = 0.0002  # thickness of the slab the centre of mass is inserted in
 BOX_FLOOR_M = -0.02  # the box reaches this far below the plate
-# The plate's two triangles meet on its diagonal (y = x), and a contact on that edge is
-# counted on both, which damps more (measured: a sphere released 350 mm up with e = 0.7
-# rebounded 1.1 % lower landing 13 mm from x = 0 than 60 mm away). The centre of mass is
-# released over the middle of one triangle (its incentre), within this spread of it.
-RELEASE_XY_M = (PLATE_SIZE_M / 2 * (math.sqrt(2) - 1), -PLATE_SIZE_M / 2 * (math.sqrt(2) - 1))
-RELEASE_SPREAD_M = 0.01
 EXTRACTOR = "drop/1"
 BOUNCES_EXTRACTOR = "drop-bounces/1"
 SEEDS = {"seed_template": 15485863, "seed_distribution": 15485867, "seed_insert": 32452843}
@@ -127,7 +121,7 @@ def drop_spec(
     # sphere's thickness with all_in yes fails when LIGGGHTS's own bounding radius (a
     # randomised estimate) exceeds the exact one by more than the slack
     half = RELEASE_TOLERANCE_M / 2.0
-    x0, y0 = RELEASE_XY_M
+    reach = PLATE_SIZE_M / 4.0
     top = centre_z + 2.0 * shape.bounding_radius_m + 0.05
     context = {
         "box": [
@@ -150,14 +144,7 @@ def drop_spec(
         "sphere_radius_m": float(clump.radii_m[0]),
         "density_kg_m3": card.density_kg_m3,
         "mc_tries": preset.template_mc_tries,
-        "release_region": [
-            x0 - RELEASE_SPREAD_M,
-            x0 + RELEASE_SPREAD_M,
-            y0 - RELEASE_SPREAD_M,
-            y0 + RELEASE_SPREAD_M,
-            centre_z - half,
-            centre_z + half,
-        ],
+        "release_region": [-reach, reach, -reach, reach, centre_z - half, centre_z + half],
         "release_tolerance_mm": RELEASE_TOLERANCE_M * 1000,
         "print_every": print_every,
         "n_steps": n_steps,
