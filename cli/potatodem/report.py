@@ -751,6 +751,26 @@ def shapes_section(ctx: Context, sec: Section, loaded: Loaded) -> None:
 # -- 3. the calibrations ------------------------------------------------------------------
 
 
+def _mass_facts(sec: Section, mass: dict) -> None:
+    """The weighed mass against the clump: implied density and the density used."""
+    if not mass:
+        return
+    sec.facts(
+        [
+            ("weighed mass (g)", num(mass.get("weighed_mass_g"))),
+            ("weighed mass from", _text(mass.get("weighed_mass_source"))),
+            (
+                "clump at the dataset's density (g)",
+                num(mass.get("clump_mass_at_dataset_density_g")),
+            ),
+            ("implied density (kg/m³)", num(mass.get("implied_density_kg_m3"))),
+            ("density used (kg/m³)", num(mass.get("density_used_kg_m3"))),
+        ],
+        "Mass",
+    )
+    sec.text(mass.get("note"))
+
+
 def _clump_facts(sec: Section, data: dict) -> None:
     clump = _dict(data.get("clump"))
     if not clump:
@@ -829,6 +849,21 @@ def restitution_steel_section(ctx: Context, sec: Section, loaded: Loaded) -> Non
         ],
         "Measured",
     )
+    tested = _dict(data.get("specimen_as_tested"))
+    if tested:
+        sec.facts(
+            [
+                ("face down", _text(tested.get("face_down"))),
+                ("rotation", _text(tested.get("rotation"))),
+                (
+                    "release tilt (°)",
+                    pm(tested.get("release_tilt_deg"), tested.get("release_tilt_sd_deg")),
+                ),
+                ("drops per release", num(len(_list(tested.get("drops_per_release"))))),
+            ],
+            "Specimen as tested",
+        )
+        _mass_facts(sec, _dict(tested.get("mass")))
     _clump_facts(sec, data)
     sweep = _dict(data.get("sweep"))
     _sweep_facts(sec, sweep)
@@ -1050,6 +1085,8 @@ def friction_section(ctx: Context, sec: Section, loaded: Loaded) -> None:
             [
                 ("onset rule", _text(proto.get("onset_rule"))),
                 ("tilt", _text(proto.get("tilt"))),
+                ("face down", _text(proto.get("face_down"))),
+                ("rotation locked", num(proto.get("rotation_locked"))),
                 ("orientation", _text(proto.get("orientation"))),
                 (
                     "replicates per point",
@@ -1059,6 +1096,7 @@ def friction_section(ctx: Context, sec: Section, loaded: Loaded) -> None:
             ],
             "Protocol",
         )
+        _mass_facts(sec, _dict(proto.get("mass")))
     _clump_facts(sec, data)
     sweep = _dict(data.get("sweep"))
     _sweep_facts(sec, sweep)
