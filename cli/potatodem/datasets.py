@@ -485,6 +485,10 @@ class Dataset:
             _nearest_line(self.key_lines, tuple(dotted.split("."))),
         )
 
+    def line_of(self, dotted: str) -> int | None:
+        """The line of ``dataset.toml`` holding ``dotted`` (or the nearest table holding it)."""
+        return _nearest_line(self.key_lines, tuple(dotted.split(".")))
+
     def is_assumed(self, dotted: str) -> bool:
         """Whether the value at ``dotted`` (or a table holding it) is listed in [assumptions]."""
         parts = dotted.split(".")

@@ -193,17 +193,20 @@ class DropRig:
         self.workers, self.report = workers, report or (lambda line: None)
         self.tracked_point = str(dataset.get("tests.drop.tracked_point", TRACKED_POINTS[0]))
         mass_g, size, faces = trial_specimen(trials)
-        primary = specimen_as_recorded(dataset, "drop", preset, mass_g=mass_g, size=size)
+        trial = {
+            "mass_g": mass_g,
+            "size": size,
+            "mass_source": "the median weighed mass of the drop trials (tests.drop.trials)",
+        }
+        primary = specimen_as_recorded(dataset, "drop", preset, **trial)
         if faces and primary.face not in faces:
-            primary = specimen_as_recorded(
-                dataset, "drop", preset, face=faces[0], mass_g=mass_g, size=size
-            )
+            primary = specimen_as_recorded(dataset, "drop", preset, face=faces[0], **trial)
         self.primary = primary.face
         self.specimens = {primary.face: primary}
         for face in faces or ():
             if face not in self.specimens:
                 self.specimens[face] = specimen_as_recorded(
-                    dataset, "drop", preset, face=face, mass_g=mass_g, size=size
+                    dataset, "drop", preset, face=face, **trial
                 )
         self.card = drop_card(dataset).with_density(primary.density_kg_m3)
         # the release tilt with its spread: each drop of the grid is the weighted mean of

@@ -47,21 +47,13 @@ def _size_assumed(dataset, specimen: str, source: str) -> bool:
 IMPLIED_DENSITY_TOLERANCE_PCT = 10.0  # schema default of the key below
 
 
-def _dataset_line(dataset, dotted: str) -> int | None:
-    parts = tuple(dotted.split("."))
-    lines = getattr(dataset, "key_lines", {}) or {}
-    for k in range(len(parts), 0, -1):
-        if parts[:k] in lines:
-            return lines[parts[:k]]
-    return None
-
-
 def mass_reconciliation(
     dataset,
     specimen: str,
     clump_volume_m3: float,
     mass_g: float | None = None,
     sizes_from_table: bool = False,
+    mass_source: str = "the trial's weighed mass",
 ) -> dict:
     """The weighed mass against the clump's volume: the density that makes them agree.
 
@@ -83,7 +75,7 @@ def mass_reconciliation(
     key = f"specimens.{specimen}.mass_g"
     source, applied = None, False
     if mass_g is not None:
-        source, applied = "the trial's weighed mass", True
+        source, applied = mass_source, True
     elif dataset.get(key, None) is not None:
         mass_g, source, applied = float(dataset.get(key)), f"dataset.toml {key}", True
     elif sizes_from_table and "specimens" in dataset.recordings:
@@ -124,11 +116,8 @@ def mass_reconciliation(
             f"weighed {float(mass_g):g} g ({source}) implies a density of {implied:.0f} kg/m3, "
             f"outside the dataset's {low:g}-{high:g} kg/m3 by more than {tolerance:g} %: "
             "check the sizes, the mass or material.potato.density_range_kg_m3",
-            _dataset_line(
-                dataset,
-                key
-                if source and source.startswith("dataset")
-                else "material.potato.density_range_kg_m3",
+            dataset.line_of(
+                key if source.startswith("dataset") else "material.potato.density_range_kg_m3"
             ),
         )
     if applied:
@@ -159,6 +148,7 @@ def clump_for_specimen(
     preset: Preset,
     mass_g: float | None = None,
     size: PieceSize | None = None,
+    mass_source: str = "the trial's weighed mass",
 ) -> tuple[Clump, dict]:
     """The library clump of a subtype at the preset's resolution, and what it is.
 
@@ -200,6 +190,7 @@ def clump_for_specimen(
             props["clump"]["volume_m3"],
             mass_g,
             sizes_from_table=source.startswith("mean of the specimens table"),
+            mass_source=mass_source,
         ),
     }
     return clump, info
@@ -236,6 +227,7 @@ def specimen_as_recorded(
     rotation: str | None = None,
     mass_g: float | None = None,
     size: PieceSize | None = None,
+    mass_source: str = "the trial's weighed mass",
 ) -> RecordedSpecimen:
     """The specimen of ``tests.<test>`` (``drop`` or ``incline``) as recorded: its
     ``specimen``, ``face_down`` and ``rotation`` keys, overridden per trial by the
@@ -248,16 +240,18 @@ def specimen_as_recorded(
         raise DatasetError(
             dataset.toml_path,
             f"tests.{test}.face_down: {exc}",
-            _dataset_line(dataset, f"tests.{test}.face_down"),
+            dataset.line_of(f"tests.{test}.face_down"),
         ) from None
     rotation = rotation or str(dataset.get(f"tests.{test}.rotation", ROTATION_DEFAULTS[test]))
     if rotation not in ROTATIONS:
         raise DatasetError(
             dataset.toml_path,
             f"tests.{test}.rotation must be one of {', '.join(ROTATIONS)}, got {rotation!r}",
-            _dataset_line(dataset, f"tests.{test}.rotation"),
+            dataset.line_of(f"tests.{test}.rotation"),
         )
-    clump, info = clump_for_specimen(dataset, specimen, preset, mass_g=mass_g, size=size)
+    clump, info = clump_for_specimen(
+        dataset, specimen, preset, mass_g=mass_g, size=size, mass_source=mass_source
+    )
     turned = orient(clump, face)
     com = np.array(info["com_clump_frame_mm"]) / 1000
     if turned.frame is not None:
