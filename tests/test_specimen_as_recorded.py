@@ -272,3 +272,16 @@ def test_a_tilted_release_falls_at_the_stated_gap_turned_by_the_tilt(tmp_path):
     assert misfit < 1e-5
     angle = np.degrees(np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1, 1)))
     assert angle == pytest.approx(30.0, abs=0.5)
+
+
+def test_the_incline_diagnosis_slides_the_specimen_as_recorded(dataset_dir, tmp_path):
+    from potatodem.diagnosis.incline_diag import InclineRigDiag
+
+    edit(dataset_dir, "tests.incline", "face_down", '"cut"')
+    edit(dataset_dir, "tests.incline", "rotation", '"free"')
+    rig = InclineRigDiag(load_dataset(dataset_dir), SMOKE, RunStore(tmp_path / "runs"))
+    assert rig.specimen["face_down"] == "cut" and rig.specimen["rotation"] == "free"
+    assert not rig.rig.setup.rotation_locked
+    assert rig.specimen["mass"]["implied_density_kg_m3"] is not None
+    spec = rig.rig.spec(0.45, 0, 0.0)
+    assert "tflag off off off" not in spec.deck

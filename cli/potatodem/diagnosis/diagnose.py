@@ -435,7 +435,7 @@ def diagnose_dataset(
             plot = residual_plot(problem, selection, out_dir / "residuals-guide.png")
             per_test["guide"] = _test_result(problem, selection, confirmation, plot, {})
     if "incline" in wanted:
-        problem, _ = incline_diag.incline_problem(
+        problem, incline_rig = incline_diag.incline_problem(
             dataset, preset, store, workers, rng, bootstrap, report
         )
         if problem is None:
@@ -445,7 +445,9 @@ def diagnose_dataset(
             selection = drop_diag.select(problem, report)
             fitted["incline"] = (problem, selection)
             plot = residual_plot(problem, selection, out_dir / "residuals-incline.png")
-            per_test["incline"] = _test_result(problem, selection, None, plot, {})
+            per_test["incline"] = _test_result(
+                problem, selection, None, plot, {"specimen": incline_rig.specimen}
+            )
     if "hopper" in wanted:
         problem, rig = hopper_diag.hopper_problem(
             dataset, preset, store, workers, rng, bootstrap, report

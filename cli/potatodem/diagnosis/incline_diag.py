@@ -94,6 +94,14 @@ class InclineRigDiag:
         recorded = specimen_as_recorded(dataset, "incline", preset)
         card = card.with_density(recorded.density_kg_m3)
         mass = recorded.info["mass"]
+        # the specimen the baseline slides, as the result states it
+        self.specimen = {
+            "specimen": recorded.info["specimen"],
+            "face_down": recorded.face,
+            "rotation": recorded.rotation,
+            "dimensions_mm": recorded.info["dimensions_mm"],
+            "mass": mass,
+        }
         self.rig = InclineRig(
             card=card,
             clump=recorded.clump,
