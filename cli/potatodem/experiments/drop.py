@@ -27,6 +27,8 @@ PLATE_SIZE_M = 0.4
 PLATE_MESH = "plate_400mm.stl"  # geometry.plate(PLATE_SIZE_M, PLATE_SIZE_M), shipped
 RELEASE_TOLERANCE_M = 0.0002  # thickness of the slab the centre of mass is inserted in
 BOX_FLOOR_M = -0.02  # the box reaches this far below the plate
+# track samples within the shortest Hertz impact of the clump's smallest sphere, at least
+SAMPLES_PER_CONTACT = 4
 EXTRACTOR = "drop/1"
 BOUNCES_EXTRACTOR = "drop-bounces/1"
 SEEDS = {"seed_template": 15485863, "seed_distribution": 15485867, "seed_insert": 32452843}
@@ -115,7 +117,16 @@ def drop_spec(
     # fall, rise to at most the release height (e <= 1) per bounce, and a margin to see
     # the last apex
     n_steps = int(math.ceil((2.0 * fall_s * int(bounces) + 0.05) / dt))
-    print_every = max(1, int(round(preset.output_interval_s / dt)))
+    # the track must sample every impact: a small, light piece is in contact for less than
+    # the preset's output interval (a 25 x 16 x 8 mm piece never showed a touching sample)
+    contact_s = card.contact_time(clump.min_radius_m, GRAVITY_M_S2 * fall_s)
+    print_every = max(
+        1,
+        min(
+            int(round(preset.output_interval_s / dt)),
+            int(contact_s / (SAMPLES_PER_CONTACT * dt)),
+        ),
+    )
     centre_z = release_height_m + shape.com_above_lowest_m
     # the centre of mass is placed in a thin slab (all_in no); a slab of the bounding
     # sphere's thickness with all_in yes fails when LIGGGHTS's own bounding radius (a
