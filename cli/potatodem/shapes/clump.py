@@ -65,10 +65,12 @@ class Clump:
         volume and inertia errors can be stated.
         """
         a = np.asarray(self.solid.semi_axes_m)
-        if self.frame is not None:  # a turned solid stays inside its largest semi-axis
-            a = np.full(3, float(a.max()))
-        lo = np.minimum(-a, (self.centres_m - self.radii_m[:, None]).min(axis=0))
-        hi = np.maximum(a, (self.centres_m + self.radii_m[:, None]).max(axis=0))
+        lo = (self.centres_m - self.radii_m[:, None]).min(axis=0)
+        hi = (self.centres_m + self.radii_m[:, None]).max(axis=0)
+        if self.frame is None:
+            lo, hi = np.minimum(-a, lo), np.maximum(a, hi)
+        else:  # the turned solid hugs its sphere union: a margin of a quarter of its extent
+            lo, hi = lo - 0.25 * (hi - lo), hi + 0.25 * (hi - lo)
         rng = np.random.default_rng(seed)
         pts = rng.uniform(lo, hi, size=(n, 3))
         box = float(np.prod(hi - lo))

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from potatodem.errors import PotatodemError
 from potatodem.shapes.solid import Cut, CutSolid
 
 
@@ -100,7 +101,20 @@ def build_solid(name: str, size: PieceSize, iterations: int = 8) -> CutSolid:
         ext = _extents(solid)
         axes = axes * wanted / ext
         solid = CutSolid(tuple(float(a) for a in axes), cuts)
+    miss = np.abs(_extents(solid) / wanted - 1.0)
+    if miss.max() > SIZE_TOLERANCE:
+        got = np.sort(_extents(solid))[::-1] * 1000
+        raise PotatodemError(
+            f"a {name} piece cannot be {size.length_m * 1000:.0f} x {size.width_m * 1000:.0f} "
+            f"x {size.thickness_m * 1000:.0f} mm with its assumed cut geometry (the nearest "
+            f"is {got[0]:.0f} x {got[1]:.0f} x {got[2]:.0f} mm): check the subtype or the sizes"
+        )
     return solid
+
+
+# how far a solid's extents may miss the measured sizes (the fitting's own accuracy is
+# about 2 % for a sector, whose length and width are tied through its cut angle)
+SIZE_TOLERANCE = 0.05
 
 
 def planar_face_count(solid: CutSolid, n: int = 60_000, tol_fraction: float = 0.01) -> int:
