@@ -191,7 +191,7 @@ class DropRig:
 
         self.dataset, self.preset, self.store = dataset, preset, store
         self.workers, self.report = workers, report or (lambda line: None)
-        self.tracked_point = str(dataset.get("tests.drop.tracked_point", TRACKED_POINTS[0]))
+        self.tracked_point = str(dataset.get("tests.drop.tracked_point"))
         mass_g, size, faces = trial_specimen(trials)
         trial = {
             "mass_g": mass_g,
@@ -313,7 +313,6 @@ class DropRig:
         return FaceGrids(grids, self.primary)
 
 
-TRACKED_POINTS = ("centroid", "lowest")
 # the column of the drop deck's track each tracked point is
 TRACK_COLUMN = {"centroid": "z_m", "lowest": "gap_m"}
 

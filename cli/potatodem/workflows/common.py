@@ -15,7 +15,7 @@ from potatodem.shapes import Clump
 from potatodem.shapes.build import build_clump
 from potatodem.shapes.build import report as clump_report
 from potatodem.shapes.library import SUBTYPES, PieceSize
-from potatodem.shapes.orient import SKIN, check_face, orient, tilt_about_y
+from potatodem.shapes.orient import check_face, orient, tilt_about_y
 
 
 def specimen_size(dataset, specimen: str) -> tuple[PieceSize, str]:
@@ -233,7 +233,7 @@ def specimen_as_recorded(
     ``specimen``, ``face_down`` and ``rotation`` keys, overridden per trial by the
     arguments."""
     specimen = dataset.get(f"tests.{test}.specimen")
-    face = face or str(dataset.get(f"tests.{test}.face_down", SKIN))
+    face = face or str(dataset.get(f"tests.{test}.face_down"))
     try:
         check_face(specimen, face)
     except PotatodemError as exc:
@@ -242,7 +242,7 @@ def specimen_as_recorded(
             f"tests.{test}.face_down: {exc}",
             dataset.line_of(f"tests.{test}.face_down"),
         ) from None
-    rotation = rotation or str(dataset.get(f"tests.{test}.rotation", ROTATION_DEFAULTS[test]))
+    rotation = rotation or str(dataset.get(f"tests.{test}.rotation"))
     if rotation not in ROTATIONS:
         raise DatasetError(
             dataset.toml_path,
@@ -266,9 +266,8 @@ def specimen_as_recorded(
     )
 
 
+# (the defaults, free for the drop and locked for the study's sliding test, are the schema's)
 ROTATIONS = ("free", "locked")
-# the drop test releases a free piece; the study's sliding simulation locks its rotation
-ROTATION_DEFAULTS = {"drop": "free", "incline": "locked"}
 
 
 def material_card_text(
