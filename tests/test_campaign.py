@@ -250,3 +250,38 @@ def test_two_workers_return_outcomes_in_the_order_of_the_specs(tmp_path):
 
 def test_default_workers_is_at_least_one():
     assert campaign.default_workers() >= 1
+
+
+# --------------------------------------------------------------------------- batches
+def test_runs_are_split_into_interleaved_batches_of_at_most_the_batch_size():
+    assert campaign.batches(list(range(5)), workers=2, batch=16) == [[0, 2, 4], [1, 3]]
+    assert campaign.batches(list(range(5)), workers=1, batch=2) == [[0, 3], [1, 4], [2]]
+    assert campaign.batches([7], workers=4, batch=16) == [[7]]
+    assert campaign.batches([], workers=2, batch=16) == []
+
+
+@pytest.mark.liggghts
+def test_a_batched_campaign_files_each_run_and_a_failing_one_fails_alone(tmp_path):
+    from potatodem.campaign import CampaignError
+    from potatodem.executor import ExecutorConfig, configure
+
+    extract = ReadValue()
+    good = [spec_for(v, extract=extract) for v in (1, 2, 3)]
+    bad = spec_for(9, extract=extract, deck="units si\nbogus_command 1\n")
+    store = RunStore(tmp_path)
+    with configure(ExecutorConfig(workers=1, batch=16)):
+        with pytest.raises(CampaignError) as caught:
+            execute(store, [good[0], bad, good[1], good[2]])
+    assert len(caught.value.failures) == 1
+    assert "bogus_command" in caught.value.failures[0].message
+    assert not store.is_done(bad) and (store.run_dir(bad) / "error.json").exists()
+    for spec in good:
+        result = store.result(spec)
+        assert result["observables"]["a"] == float(spec.label.split("=")[1])
+        assert (store.run_dir(spec) / "log.liggghts").read_text().count("Loop time of") == 1
+    # the runs shared processes: LIGGGHTS's start-up banner is in none of their screens
+    assert not any(
+        "LIGGGHTS (Version" in (store.run_dir(s) / "screen.txt").read_text() for s in good
+    )
+    again = execute(store, good)
+    assert all(o.reused for o in again) and len(extract.calls) == 3

@@ -161,6 +161,8 @@ def test_smoke_calibration_end_to_end_then_everything_is_reused(tmp_path):
 
 @pytest.mark.liggghts
 def test_a_campaign_killed_midway_redoes_only_unfinished_runs(tmp_path):
+    """Killed with kill -9 in the middle of a batch (the runs share one LIGGGHTS process):
+    every run the batch finished is filed and reused."""
     runs = tmp_path / "runs"
     args = [
         "calibrate",
@@ -171,6 +173,8 @@ def test_a_campaign_killed_midway_redoes_only_unfinished_runs(tmp_path):
         "--quiet",
         "--workers",
         "1",
+        "--batch",
+        "16",
         "--runs",
         str(runs),
         "--out",
@@ -189,11 +193,16 @@ def test_a_campaign_killed_midway_redoes_only_unfinished_runs(tmp_path):
     proc.wait()
     finished = {p.parent.name for p in runs.glob("*/result.json")}
     assert len(finished) >= 3
+    filed = {key: (runs / key / "result.json").stat().st_mtime_ns for key in finished}
 
     resumed = potatodem(*args)
     assert resumed.returncode == 0, resumed.stderr
     result = json.loads(resumed.stdout)
     assert result["runs"]["reused"] >= len(finished)
+    assert set(result["runs"]["hashes"]) >= finished
+    assert len(finished) < result["runs"]["count"]  # it was killed before the end
+    for key, stamp in filed.items():  # a filed run was not redone
+        assert (runs / key / "result.json").stat().st_mtime_ns == stamp
     fresh = potatodem(
         *args[:-4], "--runs", str(tmp_path / "runs2"), "--out", str(tmp_path / "out2")
     )

@@ -448,6 +448,77 @@ def test_a_deliberate_quit_counts_as_success_only_with_its_stop_marker(tmp_path)
         engine.run(deck, tmp_path / "unexpected")
 
 
+# --------------------------------------------------------------------------- batches
+def _batch(tmp_path, decks, timeout_s=3600.0):
+    runs = [
+        engine.BatchRun(tmp_path / f"run{i}", deck, {"note.txt": f"run {i}\n"}, timeout_s)
+        for i, deck in enumerate(decks)
+    ]
+    outcomes: dict[int, object] = {}
+    engine.run_batch(runs, lambda i, outcome: outcomes.__setitem__(i, outcome))
+    return runs, outcomes
+
+
+# an ``index`` variable keeps its first value when defined again: the batch must delete it
+BATCH_DECK = TINY_DECK.replace(
+    "variable a equal 2\n", "variable once index VALUE\nvariable a equal v_once*2\n"
+).replace("N_STEPS", "10")
+
+
+@pytest.mark.liggghts
+def test_decks_of_one_batch_each_keep_their_own_directory_log_screen_and_variables(tmp_path):
+    decks = [BATCH_DECK.replace("VALUE", str(v)) for v in (1, 2, 3)]
+    runs, outcomes = _batch(tmp_path, decks)
+    assert sorted(outcomes) == [0, 1, 2]
+    for i, run in enumerate(runs):
+        outcome = outcomes[i]
+        assert isinstance(outcome, engine.EngineRun), outcome
+        # an index variable ignores a redefinition: each deck sees its own value only
+        # because the batch deletes the variables a deck defined before the next one
+        assert (run.run_dir / "out.txt").read_text().split() == ["value", str(2 * (i + 1))]
+        assert (run.run_dir / "in.deck").read_text() == decks[i]
+        assert (run.run_dir / "note.txt").read_text() == f"run {i}\n"
+        log = (run.run_dir / "log.liggghts").read_text()
+        assert log.count("Loop time of") == 1 and f"variable once index {i + 1}" in log
+        assert engine.BATCH_MARK not in (run.run_dir / "screen.txt").read_text()
+        assert outcome.loop_time_s > 0 and outcome.wall_time_s >= outcome.loop_time_s
+
+
+@pytest.mark.liggghts
+def test_a_failing_deck_fails_alone_with_its_error_and_the_batch_goes_on(tmp_path):
+    decks = [tiny_deck(10), "units si\nbogus_command 1\n", tiny_deck(20)]
+    runs, outcomes = _batch(tmp_path, decks)
+    assert isinstance(outcomes[0], engine.EngineRun)
+    assert isinstance(outcomes[2], engine.EngineRun)
+    assert (runs[2].run_dir / "out.txt").read_text().strip() == "value 2"
+    error = outcomes[1]
+    assert isinstance(error, EngineError)
+    assert "ERROR: Unknown command: bogus_command 1" in str(error)
+    assert str(runs[1].run_dir) in str(error)
+
+
+@pytest.mark.liggghts
+def test_a_run_of_a_batch_past_its_timeout_is_killed_and_the_next_one_runs(tmp_path):
+    decks = [tiny_deck(2_000_000_000), tiny_deck(10)]
+    runs, outcomes = _batch(tmp_path, decks, timeout_s=1.0)
+    assert isinstance(outcomes[0], EngineError)
+    assert "did not finish within 1 s" in str(outcomes[0])
+    assert isinstance(outcomes[1], engine.EngineRun)
+
+
+def test_only_runs_without_a_quit_and_with_a_plain_path_share_a_process(tmp_path):
+    assert engine.batchable(tmp_path / "abc")
+    assert not engine.batchable(tmp_path / "with space")
+    assert not engine.batchable(tmp_path / "abc", stop_marker="potatodem: stop")
+
+
+def test_liggghts_gets_a_single_process_mpi_unless_the_user_chose_one(monkeypatch):
+    monkeypatch.setenv("OMPI_MCA_btl", "self,tcp")
+    env = engine.child_environment()
+    assert env["OMPI_MCA_btl"] == "self,tcp"
+    assert env["OMPI_MCA_ess_singleton_isolated"] == "1"
+
+
 # --------------------------------------------------------------------------- first bounce
 
 G = 9.81

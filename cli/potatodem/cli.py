@@ -14,6 +14,7 @@ from potatodem import __version__
 from potatodem.errors import PotatodemError
 from potatodem.executor import (
     CLUSTERS,
+    DEFAULT_BATCH,
     LOCAL_DASK_MIN_RUNS,
     ExecutorConfig,
     ExecutorError,
@@ -82,9 +83,9 @@ _CAMPAIGN_OPTIONS = [
         type=click.Choice(CLUSTERS),
         default="auto",
         show_default=True,
-        help="Where runs execute: auto (threads; a local Dask cluster for batches of "
-        f"{LOCAL_DASK_MIN_RUNS} runs or more), threads, local (a local Dask cluster), slurm "
-        "or pbs (batch jobs through dask-jobqueue).",
+        help="Where runs execute: auto (threads; a local Dask cluster for "
+        f"{LOCAL_DASK_MIN_RUNS} batches of runs or more), threads, local (a local Dask "
+        "cluster), slurm or pbs (batch jobs through dask-jobqueue).",
     ),
     click.option("--queue", default=None, help="Batch queue/partition (slurm, pbs)."),
     click.option("--walltime", default=None, help="Wall time of one batch job, e.g. 02:00:00."),
@@ -104,6 +105,14 @@ _CAMPAIGN_OPTIONS = [
         default=None,
         help="YAML in Dask's jobqueue format (jobqueue: slurm: ...) for everything else "
         "(job script prologue, interface, extra directives).",
+    ),
+    click.option(
+        "--batch",
+        type=click.IntRange(1, 10_000),
+        default=DEFAULT_BATCH,
+        show_default=True,
+        help="Runs that share one LIGGGHTS process at most (one after the other, each in "
+        "its own run directory and log); 1 starts a process per run.",
     ),
     click.option("--quiet", is_flag=True, help="No progress bar or progress lines."),
     _runs_option,
@@ -128,6 +137,7 @@ def _campaign_options(f):
         account,
         cluster_config,
         workers,
+        batch,
         quiet,
         **kwargs,
     ):
@@ -143,6 +153,7 @@ def _campaign_options(f):
                 account=account,
                 cluster_config=cluster_config,
                 progress=not quiet,
+                batch=batch,
             )
         except ExecutorError as exc:
             raise click.UsageError(str(exc)) from None

@@ -5,6 +5,7 @@ Nothing else in potatodem touches a LIGGGHTS file format or starts the binary.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import functools
@@ -16,6 +17,7 @@ import signal
 import subprocess
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -142,6 +144,24 @@ class EngineRun:
     lost_atoms: int = 0
 
 
+# Open MPI, asked for nothing, starts a singleton LIGGGHTS in about 0.45 s (it forks a
+# daemon and probes every transport); one process on one core needs none of it: 0.08 s.
+# A variable the user has set wins.
+SINGLE_PROCESS_MPI = {
+    "OMPI_MCA_ess_singleton_isolated": "1",
+    "OMPI_MCA_pml": "ob1",
+    "OMPI_MCA_btl": "self",
+}
+
+
+def child_environment() -> dict[str, str]:
+    """The environment of a LIGGGHTS process: this one's, with a quick single-process MPI."""
+    env = dict(os.environ)
+    for name, value in SINGLE_PROCESS_MPI.items():
+        env.setdefault(name, value)
+    return env
+
+
 def executable() -> str:
     path = shutil.which(os.environ.get("POTATODEM_LIGGGHTS", "liggghts"))
     if path is None:
@@ -153,7 +173,12 @@ def executable() -> str:
 def version() -> str:
     """LIGGGHTS's own version line, e.g. ``LIGGGHTS-PUBLIC 3.8.0``."""
     out = subprocess.run(
-        [executable(), "-h"], capture_output=True, text=True, stdin=subprocess.DEVNULL, timeout=30
+        [executable(), "-h"],
+        env=child_environment(),
+        capture_output=True,
+        text=True,
+        stdin=subprocess.DEVNULL,
+        timeout=30,
     ).stdout
     match = re.search(r"Version ([^,\)]+)", out)
     return match.group(1).strip() if match else out.splitlines()[0] if out else "unknown"
@@ -193,6 +218,7 @@ def run(
         proc = subprocess.Popen(
             command,
             cwd=run_dir,
+            env=child_environment(),
             stdout=screen,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
@@ -215,9 +241,195 @@ def run(
             f"LIGGGHTS did not finish within {timeout_s:g} s (run directory {run_dir})"
         )
     wall = time.perf_counter() - start
+    return _finished(run_dir, returncode, wall, stop_marker)
+
+
+# --------------------------------------------------------------------------- batch
+BATCH_MARK = "potatodem-batch"  # the marker lines a batch prints around each run
+_VARIABLE = re.compile(r"^\s*variable\s+([A-Za-z_][A-Za-z0-9_]*)\s+(\S+)", re.MULTILINE)
+_BATCH_PATH = re.compile(r"^/[A-Za-z0-9_.+\-/]*$")
+
+
+@dataclass
+class BatchRun:
+    """One run of a batch: what :func:`run` takes, for a directory of its own."""
+
+    run_dir: Path
+    deck: str
+    inputs: dict[str, str] = field(default_factory=dict)
+    timeout_s: float = 3600.0
+
+
+def batchable(run_dir: Path, stop_marker: str | None = None) -> bool:
+    """Whether a run can share a LIGGGHTS process: no deliberate ``quit`` (it would end the
+    batch) and a directory the batch input can name without quoting."""
+    return stop_marker is None and bool(_BATCH_PATH.fullmatch(str(Path(run_dir).resolve())))
+
+
+def _batch_input(runs: Sequence[BatchRun], order: Sequence[int]) -> str:
+    """One input for several decks: each in its own directory and log, ``clear`` between
+    them, the deck's variables deleted after it (``clear`` keeps variables, and an
+    ``index`` variable once defined ignores a redefinition)."""
+    lines = []
+    for n, i in enumerate(order):
+        run = runs[i]
+        if n:
+            lines.append("clear")
+        lines += [
+            f"shell cd {Path(run.run_dir).resolve()}",
+            f'print "{BATCH_MARK} start {i}"',
+            "log log.liggghts",
+            "include in.deck",
+            "log none",
+            f'print "{BATCH_MARK} end {i}"',
+        ]
+        names = dict.fromkeys(m.group(1) for m in _VARIABLE.finditer(run.deck))
+        lines += [f"variable {name} delete" for name in names]
+    return "\n".join(lines) + "\n"
+
+
+def run_batch(
+    runs: Sequence[BatchRun],
+    on_finished: Callable[[int, EngineRun | EngineError], None],
+) -> None:
+    """Run several decks in one LIGGGHTS process, one after the other (``clear`` between).
+
+    Each run keeps what :func:`run` gives it: its directory with ``in.deck``, its inputs,
+    its own ``log.liggghts`` and ``screen.txt``. ``on_finished(i, outcome)`` is called as
+    soon as run ``i`` ends, with an :class:`EngineRun` or the :class:`EngineError` that
+    failed it, so a caller can file each result while the batch goes on. LIGGGHTS stops at
+    the first ERROR: that run fails alone, and a new process takes the runs after it. A run
+    longer than its ``timeout_s`` is killed and fails the same way.
+    """
+    binary = executable()
+    for run in runs:
+        run.run_dir.mkdir(parents=True, exist_ok=True)
+        for name, text in run.inputs.items():
+            (run.run_dir / name).write_text(text)
+        (run.run_dir / "in.deck").write_text(run.deck)
+    remaining = list(range(len(runs)))
+    while remaining:
+        ended = _run_batch_process(binary, runs, remaining, on_finished)
+        if not ended:
+            break
+        remaining = [i for i in remaining if i not in ended]
+
+
+def _run_batch_process(binary, runs, order, on_finished) -> set[int]:
+    """One LIGGGHTS process over ``order``; the indices it ended (finished or failed)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="potatodem-batch-") as tmp:
+        batch_in = Path(tmp) / "batch.in"
+        batch_in.write_text(_batch_input(runs, order))
+        command = [binary, "-in", str(batch_in), "-log", "none", "-echo", "log"]
+        stdbuf = shutil.which("stdbuf")
+        if stdbuf:
+            command = [stdbuf, "-oL", *command]
+        proc = subprocess.Popen(
+            command,
+            cwd=tmp,
+            env=child_environment(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+            preexec_fn=_die_with_parent if os.name == "posix" else None,
+            text=True,
+            errors="replace",
+            bufsize=1,
+        )
+        state = {"current": None, "started": 0.0, "timed_out": None}
+        lock = threading.Lock()
+        done = threading.Event()
+
+        def watchdog() -> None:
+            while not done.wait(0.2):
+                with lock:
+                    i = state["current"]
+                    if i is None or time.perf_counter() - state["started"] <= runs[i].timeout_s:
+                        continue
+                    state["timed_out"] = i
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(proc.pid, signal.SIGKILL)
+                return
+
+        guard = threading.Thread(target=watchdog, daemon=True)
+        guard.start()
+        ended: set[int] = set()
+        screen = None
+        start_mark, end_mark = f"{BATCH_MARK} start ", f"{BATCH_MARK} end "
+        try:
+            for line in proc.stdout:
+                if line.startswith(start_mark):
+                    i = int(line[len(start_mark) :])
+                    screen = open(runs[i].run_dir / "screen.txt", "w")
+                    with lock:
+                        state["current"], state["started"] = i, time.perf_counter()
+                elif line.startswith(end_mark):
+                    i = int(line[len(end_mark) :])
+                    with lock:
+                        state["current"] = None
+                        wall = time.perf_counter() - state["started"]
+                    screen.close()
+                    screen = None
+                    ended.add(i)
+                    on_finished(i, _finished(runs[i].run_dir, 0, wall))
+                elif screen is not None:
+                    screen.write(line)
+                    screen.flush()
+            returncode = proc.wait()
+        except BaseException:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            raise
+        finally:
+            done.set()
+            if screen is not None:
+                screen.close()
+            proc.stdout.close()
+        failed = state["current"]
+        if failed is not None:
+            ended.add(failed)
+            run = runs[failed]
+            if state["timed_out"] == failed:
+                error = EngineError(
+                    f"LIGGGHTS did not finish within {run.timeout_s:g} s "
+                    f"(run directory {run.run_dir})"
+                )
+            else:
+                wall = time.perf_counter() - state["started"]
+                try:
+                    _finished(run.run_dir, returncode or 1, wall)
+                    error = EngineError(f"LIGGGHTS failed (run directory {run.run_dir})")
+                except EngineError as exc:
+                    error = exc
+            on_finished(failed, error)
+        elif not ended or returncode != 0:
+            # the process died outside any run (it could not start, or was killed between
+            # two runs): say so for the first run it did not reach, so the batch moves on
+            first = next(i for i in order if i not in ended)
+            ended.add(first)
+            on_finished(
+                first,
+                EngineError(
+                    f"LIGGGHTS stopped before this run (exit status {returncode}; "
+                    f"run directory {runs[first].run_dir})"
+                ),
+            )
+        return ended
+
+
+def _finished(
+    run_dir: Path, returncode: int, wall: float, stop_marker: str | None = None
+) -> EngineRun:
+    """The outcome of a run from its log and screen: an ERROR line, or a non-zero exit
+    without the ``stop_marker`` of a deliberate ``quit``, fails it."""
     log_path = run_dir / "log.liggghts"
     log_text = log_path.read_text(errors="replace") if log_path.exists() else ""
-    screen_text = (run_dir / "screen.txt").read_text(errors="replace")
+    screen_path = run_dir / "screen.txt"
+    screen_text = screen_path.read_text(errors="replace") if screen_path.exists() else ""
     errors = [
         ln.strip()
         for ln in (screen_text + "\n" + log_text).splitlines()

@@ -298,6 +298,11 @@ def generate(case, rig, out_dir: Path, seed: int = 0, report=lambda line: None):
         return generate_hopper(case, rig, out_dir, seed, report)
     rng = np.random.default_rng([seed, sum(map(ord, case.id))])
     plan = _trial_plan(case, rng, rig.clump_info["mass"]["clump_mass_at_dataset_density_g"])
+    # the drops are of the specimen the written trials describe (their median weighed mass),
+    # as the diagnosis of the written dataset will build it
+    rig = drop_model.DropRig(
+        rig.dataset, rig.preset, rig.store, workers=rig.workers, report=rig.report, trials=plan
+    )
     truth = dict(case.truth)
     model = (
         drop_model.STIFFNESS if case.effect == "speed-dependent-restitution" else drop_model.BASE

@@ -62,8 +62,48 @@ class Clump:
         """Volume, centre of mass and inertia tensor of the sphere union and of the solid.
 
         Monte Carlo over the solid's ellipsoid box; returns both so that the clump's
-        volume and inertia errors can be stated.
+        volume and inertia errors can be stated. The answer is a fixed function of the
+        spheres, the solid, the density, ``n`` and ``seed``: it is kept in the clump cache
+        (``props/``), as floats that read back exactly, and computed once.
         """
+        import hashlib
+        import json
+
+        from potatodem.shapes.build import cache_dir
+
+        digest = hashlib.sha256(
+            repr(
+                (
+                    "mass-properties/1",
+                    self.centres_m.tolist(),
+                    self.radii_m.tolist(),
+                    None if self.frame is None else np.asarray(self.frame).tolist(),
+                    repr(self.solid),
+                    float(density_kg_m3),
+                    int(n),
+                    int(seed),
+                )
+            ).encode()
+        ).hexdigest()[:24]
+        path = cache_dir() / "props" / f"{digest}.json"
+        try:
+            stored = json.loads(path.read_text())
+            return {
+                name: {k: np.asarray(v) if isinstance(v, list) else v for k, v in part.items()}
+                for name, part in stored.items()
+            }
+        except (OSError, ValueError):
+            pass
+        out = self._mass_properties(density_kg_m3, n, seed)
+        from potatodem.campaign import write_json_atomic
+
+        try:
+            write_json_atomic(path, out)
+        except OSError:  # a read-only cache: compute every time
+            pass
+        return out
+
+    def _mass_properties(self, density_kg_m3: float, n: int, seed: int) -> dict:
         a = np.asarray(self.solid.semi_axes_m)
         lo = (self.centres_m - self.radii_m[:, None]).min(axis=0)
         hi = (self.centres_m + self.radii_m[:, None]).max(axis=0)
