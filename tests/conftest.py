@@ -41,6 +41,43 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(skip)
 
 
+# A single test (set-up, call and tear-down together) may take this long in CI; a longer
+# one fails the run: move its claim to a smaller deck or to `make smoke`.
+CI_TEST_LIMIT_S = 90.0
+_TEST_SECONDS: dict[str, float] = {}
+
+
+def pytest_runtest_logreport(report):
+    """Add up each test's phases (on the xdist controller too, where reports arrive)."""
+    _TEST_SECONDS[report.nodeid] = _TEST_SECONDS.get(report.nodeid, 0.0) + report.duration
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """In CI, a test over :data:`CI_TEST_LIMIT_S` fails the session, named with its time."""
+    if os.environ.get("CI", "").lower() not in ("1", "true", "yes"):
+        return
+    if hasattr(session.config, "workerinput"):  # an xdist worker: the controller judges
+        return
+    over = sorted(
+        ((t, nodeid) for nodeid, t in _TEST_SECONDS.items() if t > CI_TEST_LIMIT_S),
+        reverse=True,
+    )
+    if not over:
+        return
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    lines = [f"{len(over)} test(s) took longer than {CI_TEST_LIMIT_S:g} s (CI's limit):"]
+    lines += [f"  {t:7.1f} s  {nodeid}" for t, nodeid in over]
+    if reporter is not None:
+        reporter.ensure_newline()
+    for line in lines:
+        if reporter is not None:
+            reporter.write_line(line, red=True)
+        else:
+            print(line)
+    if session.exitstatus == 0:
+        session.exitstatus = 1
+
+
 @pytest.fixture
 def liggghts_fixtures() -> Path:
     """Files LIGGGHTS 3.8.0 wrote for ``tests/fixtures/liggghts/in.fixtures``."""

@@ -176,27 +176,59 @@ def _sse(t, z, lo, hi, g) -> float:
     return fit.rms**2 * (hi - lo)
 
 
+class _GrowingFlight:
+    """The fixed-g least-squares parabola of a run of frames that grows one frame at a time.
+
+    With the curvature fixed, z + g/2 (t - t0)^2 is a straight line in t - t0: its fit is
+    kept as running (Welford) means and co-moments, so adding a frame costs a few
+    operations where refitting costs a least-squares solve. It agrees with
+    :func:`fit_parabola` to round-off; the flights it finds are fitted by that function.
+    """
+
+    def __init__(self, t0: float, g: float):
+        self.t0, self.half_g = t0, 0.5 * g
+        self.n, self.mu, self.my, self.cuu, self.cuy = 0, 0.0, 0.0, 0.0, 0.0
+
+    def add(self, t: float, z: float) -> None:
+        u = t - self.t0
+        y = z + self.half_g * u * u
+        self.n += 1
+        du = u - self.mu
+        self.mu += du / self.n
+        self.my += (y - self.my) / self.n
+        self.cuu += du * (u - self.mu)
+        self.cuy += du * (y - self.my)
+
+    def position(self, t: float) -> float:
+        u = t - self.t0
+        b = self.cuy / self.cuu if self.cuu > 0 else 0.0
+        return self.my + b * (u - self.mu) - self.half_g * u * u
+
+
 def _grow(t, z, start, g, threshold) -> tuple[int, int] | None:
     """The flight starting at or after ``start``: (first, stop), or None at the track's end."""
     n = t.size
     seed = 3
     s = start
+    tl, zl = t.tolist(), z.tolist()
     while s + seed <= n:
-        fit = fit_parabola(t[s : s + seed], z[s : s + seed], g)
-        if np.max(np.abs(z[s : s + seed] - fit.position(t[s : s + seed]))) <= threshold:
+        fit = _GrowingFlight(tl[s], g)
+        for i in range(s, s + seed):
+            fit.add(tl[i], zl[i])
+        if max(abs(zl[i] - fit.position(tl[i])) for i in range(s, s + seed)) <= threshold:
             break
         s += 1
     else:
         return None
     e = s + seed
     while e < n:
-        r0 = z[e] - fit.position(t[e])
+        r0 = zl[e] - fit.position(tl[e])
         if abs(r0) > threshold:
-            r1 = z[e + 1] - fit.position(t[e + 1]) if e + 1 < n else r0
+            r1 = zl[e + 1] - fit.position(tl[e + 1]) if e + 1 < n else r0
             if abs(r1) > threshold and np.sign(r1) == np.sign(r0):
                 break
+        fit.add(tl[e], zl[e])
         e += 1
-        fit = fit_parabola(t[s:e], z[s:e], g)
     return s, e
 
 
