@@ -185,6 +185,63 @@ def test_set_up_and_measurement_effects_are_told_apart(effect, params):
     assert lo <= truth <= hi
 
 
+def sequential_bootstrap(problem, fit, draw):
+    """The bootstrap one replicate at a time, as the diagnosis ran it before its replicates
+    were refitted together: ``draw(rng)`` gives one replicate's data, refitted by
+    :meth:`Problem.fit`; each replicate's view statistics and the views' p-values."""
+    observed = problem.views(fit)
+    replicates, exceed = [], dict.fromkeys(observed, 0)
+    for _ in range(problem.bootstrap):
+        views = problem.views(problem.fit(fit.effects, data=draw(problem.rng)))
+        replicates.append({k: v for k, (v, _) in views.items()})
+        for k, (v, _) in observed.items():
+            exceed[k] += views[k][0] >= v - 1e-12
+    return replicates, {k: (1 + e) / (1 + problem.bootstrap) for k, e in exceed.items()}
+
+
+def assert_bootstrap_matches_the_sequential_loop(make, effects, draw):
+    """The batched bootstrap of a fresh problem (``make()``: each call the same problem
+    and seed) against :func:`sequential_bootstrap`: each replicate's views to the fits'
+    precision (the loop's solver stops at a relative change of chi-square of 1e-8, a
+    parameter within about 1e-4 of its standard error of the optimum), the same
+    p-values."""
+    batched, looped = make(), make()
+    fit = batched.fit(effects)
+    data = batched.simulate_many(fit, batched.bootstrap)
+    _, _, z = batched.fit_many(effects, data)
+    stats = batched.view_statistics(z)
+    replicates, p = sequential_bootstrap(looped, fit, lambda rng: draw(looped, fit, rng))
+    redrawn = make()
+    rows = redrawn.locate(redrawn.fit(effects))
+    for i, one in enumerate(replicates):
+        for key, v in one.items():
+            assert stats[key][0][i] == pytest.approx(v, rel=1e-4, abs=1e-9), (key, i)
+    assert {tuple(r["key"]): r["p"] for r in rows} == p
+    return data
+
+
+def test_the_bootstrap_refits_its_replicates_together_as_one_at_a_time():
+    """One draw of every replicate's noise is the noise of as many draws in turn (a numpy
+    Generator fills an array in order), and the batched refits find each replicate's own
+    optimum: the same replicate statistics and p-values as the loop over replicates."""
+    obs = observations(GRIDS[drop_model.BASE.id], {"theta": 0.78, "drift": -0.06}, seed=5)
+    comps = obs.components
+
+    def make():
+        return drop_diag.Problem(obs, GRIDS, np.random.default_rng(7), bootstrap=30)
+
+    def draw(problem, fit, rng):  # one replicate, as the loop drew it
+        noise = rng.standard_normal((len(obs.table), len(comps)))
+        return {c: fit.pred[c] + problem.sigma(c) * noise[:, i] for i, c in enumerate(comps)}
+
+    data = assert_bootstrap_matches_the_sequential_loop(make, ("session-drift",), draw)
+    problem = make()
+    fit = problem.fit(("session-drift",))
+    for i in range(3):
+        one = draw(problem, fit, problem.rng)
+        assert all(np.array_equal(one[c], data[c][i]) for c in comps)
+
+
 def test_summary_level_cannot_test_camera_effects():
     table = pd.DataFrame(
         {"release_height_mm": [300.0, 350.0, 400.0], "rebound_mm": [144.0, 175.0, 202.0]}

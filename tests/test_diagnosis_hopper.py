@@ -10,6 +10,7 @@ import pytest
 from potatodem.diagnosis import drop_diag, hopper_diag
 from potatodem.diagnosis.recordings import DropObservations, noise_correlation, noise_sd
 from potatodem.errors import DatasetError
+from test_diagnosis_drop import assert_bootstrap_matches_the_sequential_loop
 
 Z_REF = 0.33e-3
 VOLTS = (110.0, 130.0, 150.0, 170.0)
@@ -175,6 +176,33 @@ def test_nothing_hidden_accepts_nothing():
     for seed in (1, 2):
         sel = drop_diag.select(_problem({}, seed=seed, gain_sd=0.05))
         assert sel["accepted"] == [], [(c["id"], c["reason"]) for c in sel["candidates"]]
+
+
+def test_the_bootstraps_draws_stay_in_the_order_one_replicate_took_them():
+    """A replicate draws the trials' noise, then the surface's coefficients, then the
+    measured table's scale: the batched bootstrap lays one draw out in that order, so its
+    replicates, refits and p-values are those of the loop over replicates."""
+
+    def make():
+        problem = _problem({"phase_lag_deg": 30.0}, gain_sd=0.03)
+        problem.bootstrap = 12
+        return problem
+
+    def draw(problem, fit, rng):  # one replicate, as the loop drew it
+        comps, n = problem.obs.components, len(problem.obs.table)
+        noise = rng.standard_normal((n, len(comps))) @ np.linalg.inv(problem._whitener()).T
+        out = {c: fit.pred[c] + problem.sigma(c) * noise[:, i] for i, c in enumerate(comps)}
+        names, _, chol, _ = problem._coef_setup()
+        p = fit.params()
+        out["_coef"] = np.array([p[k] for k in names]) + chol @ rng.standard_normal(len(names))
+        out["_gain"] = np.log(fit.x[0]) + problem.gain_sd * rng.standard_normal()
+        return out
+
+    data = assert_bootstrap_matches_the_sequential_loop(make, (), draw)
+    problem = make()
+    one = draw(problem, problem.fit(()), problem.rng)
+    for key, values in one.items():
+        assert np.asarray(values) == pytest.approx(data[key][0], rel=1e-12, abs=1e-12), key
 
 
 def test_the_measured_table_holds_the_gain():

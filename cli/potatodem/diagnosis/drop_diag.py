@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import optimize, special
 
 from potatodem.diagnosis import drop_model, recordings
 from potatodem.diagnosis.catalogue import get_effect
@@ -33,7 +33,9 @@ from potatodem.diagnosis.recordings import DropObservations
 GATE_BIC = 10.0
 GATE_HELDOUT = 0.30
 ALPHA = 0.05
-CHI2_95 = stats.chi2.ppf(0.95, 1)
+# the 95 % point of chi-square with one degree (scipy.stats.chi2.ppf(0.95, 1), without
+# importing scipy.stats: a second of the command's start)
+CHI2_95 = special.chdtri(1, 1 - 0.95)
 TIE_BIC = 2.0
 # a triggering view counts as resolved when it is no longer significant, or when the
 # candidate removed all but this fraction of its statistic (what remains is below the
@@ -173,8 +175,37 @@ class Problem:
 
     def sigma(self, c: str):
         if self.obs.level == "summary":
-            return self.obs.table["rebound_sigma"].to_numpy(float)
+            return self.column("rebound_sigma")
         return self.obs.sigma[c]
+
+    def column(self, name: str, rows=None, kind=float) -> np.ndarray:
+        """A column of the recordings as an array of ``kind`` (of the trials ``rows``; None:
+        all), read from the table once: the fits ask for the same columns at every
+        evaluation."""
+        key = (name, kind, None if rows is None else np.asarray(rows).tobytes())
+        cache = self._cache.setdefault("columns", {})
+        if key not in cache:
+            table = self.obs.table if rows is None else self.obs.table.iloc[rows]
+            values = table[name].astype(kind).to_numpy() if kind is str else table[name]
+            cache[key] = np.asarray(values, dtype=object if kind is str else kind)
+        return cache[key]
+
+    def mean_hours(self) -> float:
+        """The recordings' mean time in the session (h): the reference of every drift."""
+        if "mean_hours" not in self._cache:
+            self._cache["mean_hours"] = float(self.obs.table["hours"].mean())
+        return self._cache["mean_hours"]
+
+    @staticmethod
+    def parameters(names, x) -> dict:
+        """The parameters by name: numbers for one vector ``x`` (k,), or, for many vectors
+        at once (..., k), arrays of shape (..., 1) that broadcast against the trials."""
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 1:
+            return dict(zip(names, x, strict=True))
+        if x.shape[-1] != len(names):
+            raise ValueError(f"{x.shape[-1]} parameter values for {len(names)} names")
+        return {n: x[..., i, None] for i, n in enumerate(names)}
 
     def noise_profile(self) -> dict:
         """The noise sd the statistics use: per component, by release height (tracks) or
@@ -188,12 +219,15 @@ class Problem:
         return recordings.noise_profile(self.obs.table, self.obs.sigma)
 
     def predict(self, effects, x, rows=None) -> dict:
+        """Every component at the parameters ``x``: one vector (k,) gives arrays over the
+        trials ``rows`` (None: all), many (..., k) arrays of shape (..., trials) (the
+        bootstrap refits all its replicates at once)."""
         grid, names = self.structure(effects)
-        params = dict(zip(names, x, strict=True))
-        table = self.obs.table if rows is None else self.obs.table.iloc[rows]
-        params["hours_ref"] = float(self.obs.table["hours"].mean())
-        faces = table["face"].astype(str).to_numpy() if "face" in table.columns else None
-        return drop_model.predict(grid, params, table["height_m"], table["hours"], faces)
+        params = self.parameters(names, x)
+        params["hours_ref"] = self.mean_hours()
+        faces = self.column("face", rows, str) if "face" in self.obs.table.columns else None
+        heights, hours = self.column("height_m", rows), self.column("hours", rows)
+        return drop_model.predict(grid, params, heights, hours, faces)
 
     def _whitener(self) -> np.ndarray | None:
         """Inverse Cholesky factor of the components' correlation matrix (trial level), or
@@ -219,13 +253,16 @@ class Problem:
         return z, pred
 
     def _residuals(self, effects, x, data, rows) -> tuple[np.ndarray, dict]:
-        """Whitened residuals (their squares sum to chi-square) and the predictions."""
+        """Whitened residuals (their squares sum to chi-square), component after component,
+        and the predictions; for many parameter vectors ``x`` (..., k) and data (..., trials)
+        the residuals have shape (..., values)."""
         z, pred = self._standardised(effects, x, data, rows)
         w = self._whitener()
-        stacked = np.column_stack([z[c] for c in self.obs.components])
+        stacked = np.stack([z[c] for c in self.obs.components], axis=-1)
         if w is not None:
             stacked = stacked @ w.T
-        return stacked.T.ravel(), pred
+        stacked = np.swapaxes(stacked, -1, -2)
+        return stacked.reshape(*stacked.shape[:-2], -1), pred
 
     def bounds(self, effects):
         grid, names = self.structure(effects)
@@ -244,14 +281,37 @@ class Problem:
         have a local minimum there starts from more values)."""
         return (self.extra_range(name)[2],)
 
-    def fit(self, effects, data=None, rows=None, fixed: dict | None = None) -> Fit:
-        """Weighted least squares of ``effects`` (on top of the baseline)."""
+    def _starts(self, effects, free) -> list[np.ndarray]:
+        """The fit's starts for the free parameters (indices ``free``): the parameter at a
+        third and two thirds of its grid, each extra at each of its start values."""
+        grid, names = self.structure(effects)
+        lo, hi = self.bounds(effects)
+        starts = []
+        extra_starts = [self.start_values(names[i]) for i in free if names[i] != "theta"]
+        for theta in np.linspace(grid.bounds[0], grid.bounds[1], 4)[1:-1]:
+            for combo in itertools.product(*extra_starts):
+                values = iter(combo)
+                x0 = [theta if names[i] == "theta" else next(values) for i in free]
+                starts.append(np.clip(np.array(x0), lo[free] + 1e-9, hi[free] - 1e-9))
+        return starts
+
+    def fit(self, effects, data=None, rows=None, fixed: dict | None = None, start=None) -> Fit:
+        """Weighted least squares of ``effects`` (on top of the baseline), from the starts
+        of :meth:`_starts`, or from ``start`` (a parameter vector next to the optimum, as
+        the profile's fits have): alone, unless an extra starts from several values (a
+        model with local minima keeps its starts)."""
         effects = tuple(effects)
         data = self._data(data)
         grid, names = self.structure(effects)
         lo, hi = self.bounds(effects)
         fixed = fixed or {}
         free = [i for i, n in enumerate(names) if n not in fixed]
+        starts = self._starts(effects, free)
+        if start is not None:
+            near = np.clip(np.asarray(start, dtype=float)[free], lo[free] + 1e-9, hi[free] - 1e-9)
+            extras = [names[i] for i in free if names[i] != "theta"]
+            several = any(len(self.start_values(n)) > 1 for n in extras)
+            starts = [near, *starts] if several else [near]
 
         def full(xf):
             x = np.empty(len(names))
@@ -263,13 +323,6 @@ class Problem:
         def fun(xf):
             return self._residuals(effects, full(xf), data, rows)[0]
 
-        starts = []
-        extra_starts = [self.start_values(names[i]) for i in free if names[i] != "theta"]
-        for theta in np.linspace(grid.bounds[0], grid.bounds[1], 4)[1:-1]:
-            for combo in itertools.product(*extra_starts):
-                values = iter(combo)
-                x0 = [theta if names[i] == "theta" else next(values) for i in free]
-                starts.append(np.clip(np.array(x0), lo[free] + 1e-9, hi[free] - 1e-9))
         best = None
         for x0 in starts:
             if not free:
@@ -317,7 +370,16 @@ class Problem:
         over the components as chi-square-like terms (the squared t of a trend, the
         between-group F times its degrees of freedom, n times the squared mean), and each
         component's share."""
-        out: dict[tuple[str, str], tuple[float, dict]] = {}
+        return {
+            key: (float(total), {c: float(v) for c, v in parts.items()})
+            for key, (total, parts) in self.view_statistics(fit.z).items()
+        }
+
+    def view_statistics(self, z: dict) -> dict[tuple[str, str], tuple[object, dict]]:
+        """:meth:`views` of the standardised residuals ``z`` (each component's an array
+        (..., trials)): each statistic an array (...), one value a set of residuals (the
+        bootstrap's replicates in one pass)."""
+        out: dict[tuple[str, str], tuple[object, dict]] = {}
 
         def add(key, comp, value):
             total, parts = out.get(key, (0.0, {}))
@@ -326,45 +388,88 @@ class Problem:
 
         covariates = self._covariates()
         for c in self.obs.components:
-            z = fit.z[c]
-            n = len(z)
+            zs = z[c]
+            n = zs.shape[-1]
+            mean = zs.mean(axis=-1)
             if self.obs.level == "summary":
-                add(("all conditions", "goodness of fit"), c, float(np.sum(z**2)))
+                add(("all conditions", "goodness of fit"), c, np.sum(zs**2, axis=-1))
             else:
-                add(("level", "mean"), c, float(n * z.mean() ** 2))
-            zc = z - z.mean()
-            szz = float(zc @ zc)
+                add(("level", "mean"), c, n * mean**2)
+            zc = zs - mean[..., None]
+            szz = _dot(zc, zc)
+            spread = szz > 0  # a view of residuals without spread is 0
+            szz_safe = np.where(spread, szz, 1.0)
             for key, kind, cov in covariates:
-                if szz <= 0:
-                    add(key, c, 0.0)
-                    continue
                 if kind == "trend":
-                    r = float(cov @ zc) / math.sqrt(float(cov @ cov) * szz)
-                    r2 = min(r * r, 1 - 1e-12)
-                    add(key, c, r2 * (n - 2) / (1 - r2))
+                    r = _dot(zc, cov) / np.sqrt(float(cov @ cov) * szz_safe)
+                    r2 = np.minimum(r * r, 1 - 1e-12)
+                    add(key, c, np.where(spread, r2 * (n - 2) / (1 - r2), 0.0))
                 else:
-                    used = np.zeros(n, bool)
+                    pooled = zs[..., np.any(cov, axis=0)].mean(axis=-1)
                     between, within, dof_w = 0.0, 0.0, 0
                     for m in cov:
-                        g = z[m]
-                        between += len(g) * (g.mean() - z[np.any(cov, axis=0)].mean()) ** 2
-                        within += float(((g - g.mean()) ** 2).sum())
-                        dof_w += len(g) - 1
-                        used |= m
+                        g = zs[..., m]
+                        g_mean = g.mean(axis=-1)
+                        between = between + g.shape[-1] * (g_mean - pooled) ** 2
+                        within = within + ((g - g_mean[..., None]) ** 2).sum(axis=-1)
+                        dof_w += g.shape[-1] - 1
                     k = len(cov)
-                    f = (between / (k - 1)) / (within / dof_w) if within > 0 else 0.0
-                    add(key, c, f * (k - 1))
+                    scatter = within > 0
+                    f = np.where(
+                        scatter,
+                        (between / (k - 1)) / (np.where(scatter, within, 1.0) / dof_w),
+                        0.0,
+                    )
+                    add(key, c, np.where(spread, f * (k - 1), 0.0))
         return out
 
     def simulate(self, fit: Fit) -> dict:
         """Recording-noise replicate of the fitted model's predictions."""
+        return {c: v[0] for c, v in self.simulate_many(fit, 1).items()}
+
+    def simulate_many(self, fit: Fit, count: int) -> dict:
+        """``count`` replicates of :meth:`simulate` at once, each component an array
+        (count, trials). The noise is one draw of (count, trials, components): a numpy
+        Generator fills it in order, so the replicates are those of ``count`` calls of
+        :meth:`simulate`, one after the other."""
         comps = self.obs.components
         n = len(fit.pred[comps[0]])
-        noise = self.rng.standard_normal((n, len(comps)))
+        return self._replicates(fit, self.rng.standard_normal((count, n, len(comps))))
+
+    def _replicates(self, fit: Fit, noise: np.ndarray) -> dict:
+        """The fitted model's predictions plus standard normal ``noise`` (..., trials,
+        components) scaled to the recording noise."""
         w = self._whitener()
         if w is not None:  # correlated across components as the recordings are
             noise = noise @ np.linalg.inv(w).T
-        return {c: fit.pred[c] + self.sigma(c) * noise[:, i] for i, c in enumerate(comps)}
+        comps = self.obs.components
+        return {c: fit.pred[c] + self.sigma(c) * noise[..., i] for i, c in enumerate(comps)}
+
+    def fit_many(self, effects, data: dict) -> tuple[np.ndarray, np.ndarray, dict]:
+        """:meth:`fit` of ``effects`` to many data sets at once (``data``: as
+        :meth:`simulate_many` gives, each entry's first axis the data set), from the same
+        starts within the same bounds, each data set keeping its best start. Returns the
+        parameters (sets, k), the chi-squares (sets,) and the standardised residuals."""
+        effects = tuple(effects)
+        _, names = self.structure(effects)
+        lo, hi = self.bounds(effects)
+        count = len(next(iter(data.values())))
+        starts = self._starts(effects, list(range(len(names))))
+
+        # one problem per start and data set, all solved together (problem s * count + i:
+        # start s, data set i)
+        def residuals(rows, xs):
+            sub = {key: v[rows % count][:, None] for key, v in data.items()}
+            return self._residuals(effects, xs, sub, None)[0]
+
+        xs, cost = least_squares_many(residuals, np.repeat(starts, count, axis=0), lo, hi)
+        xs, cost = xs.reshape(len(starts), count, -1), cost.reshape(len(starts), count)
+        x, chi2 = xs[0], cost[0]
+        for s in range(1, len(starts)):  # a later start only where it is strictly better
+            better = cost[s] < chi2
+            x, chi2 = np.where(better[:, None], xs[s], x), np.where(better, cost[s], chi2)
+        z, _ = self._standardised(effects, x, data, None)
+        return x, chi2, z
 
     def locate(self, fit: Fit, keys=None) -> list[dict]:
         """The views of ``fit`` with bootstrap p-values and Holm-adjusted p-values."""
@@ -373,13 +478,13 @@ class Problem:
             observed = {k: v for k, v in observed.items() if k in keys}
         if not observed:
             return []
-        exceed = dict.fromkeys(observed, 0)
-        for _ in range(self.bootstrap):
-            boot = self.fit(fit.effects, data=self.simulate(fit))
-            stats_b = self.views(boot)
-            for k, (v, _) in observed.items():
-                if stats_b.get(k, (0.0, {}))[0] >= v - 1e-12:
-                    exceed[k] += 1
+        # every replicate drawn, refitted and viewed at once
+        _, _, z = self.fit_many(fit.effects, self.simulate_many(fit, self.bootstrap))
+        replicates = self.view_statistics(z)
+        exceed = {}
+        for k, (v, _) in observed.items():
+            stats_b = replicates[k][0] if k in replicates else np.zeros(self.bootstrap)
+            exceed[k] = int(np.count_nonzero(stats_b >= v - 1e-12))
         rows = []
         for k, (v, parts) in observed.items():
             p = (1 + exceed[k]) / (1 + self.bootstrap)
@@ -423,7 +528,7 @@ class Problem:
         s = self.obs.sigma["ratio"]
         z = (ratio - 1.0) / s
         worst = float(z.max())
-        p = float(min(1.0, len(z) * stats.norm.sf(worst)))
+        p = float(min(1.0, len(z) * special.ndtr(-worst)))  # the normal tail above worst
         if p < ALPHA:
             return [
                 {
@@ -445,11 +550,19 @@ class Problem:
         best = fit.x[i]
         # the profile is measured by one procedure, fits with the parameter fixed: its
         # reference is the fixed fit at the best value (equal to the free fit, unless the
-        # free fit found another local optimum of the other parameters)
-        ref = self.fit(effects, fixed={name: best}).chi2
+        # free fit found another local optimum of the other parameters). Each fit starts
+        # the other parameters at the optimum of the profile's last point (the free fit's
+        # at first): the search moves the one parameter a little at a time.
+        near = self.fit(effects, fixed={name: best}, start=fit.x)
+        ref = near.chi2
+        done: dict[float, float] = {}  # the search asks for its ends again
 
         def excess(v):
-            return self.fit(effects, fixed={name: v}).chi2 - ref - CHI2_95
+            nonlocal near
+            if v not in done:
+                near = self.fit(effects, fixed={name: v}, start=near.x)
+                done[v] = near.chi2 - ref - CHI2_95
+            return done[v]
 
         def edge(limit):
             if excess(limit) < 0:
@@ -574,6 +687,92 @@ class Problem:
                 continue
             found.append(float(optimize.brentq(gain, 1e-9, limit, args=(sign,), xtol=1e-7)))
         return min(found) if found else None
+
+
+def _dot(a: np.ndarray, b: np.ndarray):
+    """The dot products of ``a`` and ``b`` along their last axis (either may carry leading
+    axes: one set of residuals, or many)."""
+    if a.ndim == 1 or b.ndim == 1:
+        return a @ b
+    return np.einsum("...i,...i->...", a, b)
+
+
+# the least squares of many problems: central-difference step (of each parameter's scale)
+# and when a problem has converged (relative change of its cost; damping it gives up at)
+DIFF_STEP = np.finfo(float).eps ** (1 / 3)
+COST_RTOL = 1e-14
+DAMPING_MAX = 1e10
+DAMPING_DOWN, DAMPING_UP = 0.2, 10.0  # the damping after a step that lowers the cost, or not
+CHUNK_VALUES = 2**20  # residual values evaluated at once, at the most
+
+
+def least_squares_many(fun, x0: np.ndarray, lo, hi, max_iter: int = 200):
+    """Bounded nonlinear least squares of many independent problems at once, as
+    :meth:`Problem.fit` solves one (the bootstrap refits every replicate of a view in one
+    pass instead of one solver call each).
+
+    ``x0``: each problem's start (problems, k); ``fun(rows, xs)``: the residuals
+    (len(rows), points, values) of the problems ``rows`` at the parameter vectors ``xs``
+    (len(rows), points, k). Levenberg-Marquardt steps on a central-difference Jacobian; a
+    parameter at its bound stays there while the gradient pushes it out. A problem stops
+    once a step with little damping changes its cost by less than :data:`COST_RTOL` of it
+    (its optimum to round-off), or no step lowers it at all. Returns the solutions and
+    their costs (sums of squared residuals)."""
+    x = np.array(x0, dtype=float)
+    count, k = x.shape
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    span = hi - lo
+    scale_floor = np.where(np.isfinite(span), 0.1 * span, 1.0)
+    r = fun(np.arange(count), x[:, None, :])[:, 0]
+    per_block = max(1, CHUNK_VALUES // ((2 * k + 1) * max(r.shape[-1], 1)))
+    cost = np.einsum("bm,bm->b", r, r)
+    damping = np.full(count, 1e-3)
+    todo = np.arange(count)
+    eye = np.eye(k)
+    for _ in range(max_iter):
+        if not todo.size:
+            break
+        done = []
+        for start in range(0, todo.size, per_block):
+            rows = todo[start : start + per_block]
+            done.append(_lm_step(fun, rows, x, r, cost, damping, lo, hi, scale_floor, eye))
+        todo = todo[~np.concatenate(done)]
+    return x, cost
+
+
+def _lm_step(fun, rows, x, r, cost, damping, lo, hi, scale_floor, eye) -> np.ndarray:
+    """One damped Gauss-Newton step of the problems ``rows`` (``x``, ``r``, ``cost`` and
+    ``damping`` updated in place); True where a problem has converged."""
+    k = x.shape[1]
+    xt, rt, ct, lam = x[rows], r[rows], cost[rows], damping[rows]
+    h = DIFF_STEP * np.maximum(np.abs(xt), scale_floor)
+    up = np.where(xt + h <= hi, h, 0.0)
+    down = np.where(xt - h >= lo, h, 0.0)
+    points = np.concatenate(
+        [xt[:, None, :] + eye * up[:, None, :], xt[:, None, :] - eye * down[:, None, :]], axis=1
+    )
+    rp = fun(rows, points)
+    width = up + down
+    jac = (rp[:, :k] - rp[:, k:]) / np.where(width > 0, width, 1.0)[:, :, None]
+    g = np.einsum("bjm,bm->bj", jac, rt)
+    a = np.einsum("bjm,bim->bji", jac, jac)
+    free = ~(((xt <= lo) & (g > 0)) | ((xt >= hi) & (g < 0)))
+    d = np.diagonal(a, axis1=1, axis2=2)
+    d = np.maximum(d, 1e-12 * d.max(axis=1, keepdims=True))
+    d = np.where(d > 0, d, 1.0)
+    m = a + (lam[:, None] * d)[:, :, None] * eye
+    m = np.where(free[:, :, None] & free[:, None, :], m, eye)
+    step = np.linalg.solve(m, np.where(free, -g, 0.0)[..., None])[..., 0]
+    xn = np.clip(xt + step, lo, hi)
+    rn = fun(rows, xn[:, None, :])[:, 0]
+    cn = np.einsum("bm,bm->b", rn, rn)
+    better = cn < ct
+    x[rows[better]], r[rows[better]], cost[rows[better]] = xn[better], rn[better], cn[better]
+    damping[rows] = np.where(better, np.maximum(lam * DAMPING_DOWN, 1e-15), lam * DAMPING_UP)
+    # converged: a step near Gauss-Newton's (little damping) changes the cost only by
+    # round-off, or no step of any damping lowers it
+    settled = (np.abs(ct - cn) <= COST_RTOL * ct) & (lam <= 1.0)
+    return settled | (~better & (lam * DAMPING_UP > DAMPING_MAX))
 
 
 class InterleavedHeldOut:

@@ -106,8 +106,7 @@ class Grid:
     def at(self, component: str, heights_m, theta, faces=None) -> np.ndarray:
         """The component at each trial's (true) release height and parameter value
         (``faces`` is for :class:`FaceGrids`; one grid is one face)."""
-        h = np.atleast_1d(np.asarray(heights_m, dtype=float))
-        th = np.broadcast_to(np.asarray(theta, dtype=float), h.shape)
+        h, th = _points(heights_m, theta)
         return self._spline[component].ev(th, h)
 
 
@@ -141,17 +140,23 @@ class FaceGrids:
         return self.grids[self.primary].heights_m
 
     def at(self, component: str, heights_m, theta, faces=None) -> np.ndarray:
-        h = np.atleast_1d(np.asarray(heights_m, dtype=float))
         if faces is None:
-            return self.grids[self.primary].at(component, h, theta)
+            return self.grids[self.primary].at(component, heights_m, theta)
+        h, th = _points(heights_m, theta)
         faces = np.asarray(faces, dtype=object)
-        th = np.broadcast_to(np.asarray(theta, dtype=float), h.shape)
         out = np.empty(h.shape)
         for face, grid in self.grids.items():
-            mask = faces == face
+            mask = np.broadcast_to(faces == face, h.shape)
             if mask.any():
                 out[mask] = grid.at(component, h[mask], th[mask])
         return out
+
+
+def _points(heights_m, theta) -> tuple[np.ndarray, np.ndarray]:
+    """Release heights and parameter values broadcast to one shape (the trials, or the
+    trials of many parameter vectors at once: the bootstrap's replicates)."""
+    h = np.atleast_1d(np.asarray(heights_m, dtype=float))
+    return np.broadcast_arrays(h, np.asarray(theta, dtype=float))
 
 
 def drop_card(dataset):
@@ -391,16 +396,22 @@ def predict(grid, params: dict, heights_m, hours, faces=None) -> dict[str, np.nd
     (landed on ``faces``, for a :class:`FaceGrids`).
 
     ``params``: ``theta`` (the grid's parameter), and optionally ``datum_offset`` (m),
-    ``scale_factor``, ``time_scale_factor``, ``drift`` (theta per hour)."""
+    ``scale_factor``, ``time_scale_factor``, ``drift`` (theta per hour): each a number, or
+    an array that broadcasts against the trials (many parameter sets at once, shape
+    (..., 1): the components then have shape (..., trials))."""
+
+    def value(name, default):
+        return np.asarray(params.get(name, default), dtype=float)
+
     h_nom = np.asarray(heights_m, dtype=float)
-    h_true = h_nom + float(params.get("datum_offset", 0.0))
-    theta = float(params["theta"]) + float(params.get("drift", 0.0)) * (
-        np.asarray(hours, dtype=float) - float(params.get("hours_ref", 0.0))
+    h_true = h_nom + value("datum_offset", 0.0)
+    theta = np.asarray(params["theta"], dtype=float) + value("drift", 0.0) * (
+        np.asarray(hours, dtype=float) - value("hours_ref", 0.0)
     )
     lo, hi = grid.bounds
     theta = np.clip(theta, lo, hi)
-    s = float(params.get("scale_factor", 1.0))
-    f = float(params.get("time_scale_factor", 1.0))
+    s = value("scale_factor", 1.0)
+    f = value("time_scale_factor", 1.0)
     grow = h_true / h_nom
     return {
         "ratio": grid.at("ratio", h_true, theta, faces),

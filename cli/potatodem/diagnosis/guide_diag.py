@@ -274,27 +274,28 @@ class GuideProblem(drop_diag.Problem):
 
     def sigma(self, c: str):
         if self.obs.level == "summary":
-            return self.obs.table[f"{c}_sigma"].to_numpy(float)
+            return self.column(f"{c}_sigma")
         return self.obs.sigma[c]
 
     def structure(self, effects):
         return self.grids[GUIDE_HERTZ.id], ("theta", *(self.extra[e] for e in effects))
 
-    def mass_ratios(self, params: dict, table) -> np.ndarray:
-        n = len(table)
+    def mass_ratios(self, params: dict, rows=None) -> np.ndarray:
+        """Each swing's target/striker mass ratio under ``params`` (of the swings ``rows``;
+        None: all)."""
         if "mass_coupling" in params:
-            return table["mass_ratio"].to_numpy(float) ** float(params["mass_coupling"])
-        return np.full(n, float(params.get("target_mass_ratio", 1.0)))
+            return self.column("mass_ratio", rows) ** params["mass_coupling"]
+        n = len(self.column("height_m", rows))
+        return np.full(n, 1.0) * params.get("target_mass_ratio", 1.0)
 
     def predict(self, effects, x, rows=None) -> dict:
         grid, names = self.structure(effects)
-        p = dict(zip(names, x, strict=True))
-        table = self.obs.table if rows is None else self.obs.table.iloc[rows]
-        h_nom = table["height_m"].to_numpy(float)
-        h_true = np.clip(h_nom + float(p.get("datum_offset", 0.0)), *grid.heights_m[[0, -1]])
-        hours = table["hours"].to_numpy(float) - float(self.obs.table["hours"].mean())
-        theta = np.clip(p["theta"] + float(p.get("drift", 0.0)) * hours, *grid.bounds)
-        mu = self.mass_ratios(p, table)
+        p = self.parameters(names, x)
+        h_nom = self.column("height_m", rows)
+        h_true = np.clip(h_nom + p.get("datum_offset", 0.0), *grid.heights_m[[0, -1]])
+        hours = self.column("hours", rows) - self.mean_hours()
+        theta = np.clip(p["theta"] + p.get("drift", 0.0) * hours, *grid.bounds)
+        mu = self.mass_ratios(p, rows)
         return mass_corrected(grid, h_true, h_nom, theta, mu)
 
     def applicable(self) -> dict[str, str | None]:
@@ -344,7 +345,7 @@ class GuideProblem(drop_diag.Problem):
     def conservation(self) -> list[dict]:
         """Two equal masses cannot leave the collision with more momentum than the striker
         brought: striker + target <= 1 (the check assumes equal masses, as the model does)."""
-        from scipy import stats
+        from scipy import special
 
         t = self.obs.table
         total = t["striker"].to_numpy(float) + t["target"].to_numpy(float)
@@ -363,7 +364,7 @@ class GuideProblem(drop_diag.Problem):
         if not len(z):
             return []
         worst = float(z.max())
-        p = float(min(1.0, len(z) * stats.norm.sf(worst)))
+        p = float(min(1.0, len(z) * special.ndtr(-worst)))  # the normal tail above worst
         if p < drop_diag.ALPHA:
             return [
                 {

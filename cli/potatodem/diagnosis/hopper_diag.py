@@ -116,10 +116,15 @@ GAIN = HopperModel()
 
 def deck_values(values=None) -> dict[str, float]:
     """Every deck variable of the surface at ``values`` (a dict by parameter name, or a
-    lag in degrees), the others off."""
+    lag in degrees), the others off; a value given as an array (many parameter vectors
+    at once) stays one."""
     if values is None or not isinstance(values, dict):
         values = {"phase_lag_deg": 0.0 if values is None else values}
-    return {name: float(values.get(name, off)) for name, (_, off, _, _) in DECK.items()}
+    return {name: _number(values.get(name, off)) for name, (_, off, _, _) in DECK.items()}
+
+
+def _number(v):
+    return float(v) if np.ndim(v) == 0 else np.asarray(v, dtype=float)
 
 
 @dataclass
@@ -196,7 +201,7 @@ class FlowSurface:
             _, off, scale, _ = DECK[name]
             d = (np.asarray(deck[name], float) - off) / scale
             cols += [d, d * d, u * d]
-        return np.column_stack(cols)
+        return np.stack(cols, axis=-1)
 
     @property
     def bounds(self) -> tuple[float, float]:
@@ -538,19 +543,23 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
     # placeholder table, the gain is free)
     gain_sd: float | None = None
 
-    def _gain_z(self, x, data) -> float:
+    def _gain_z(self, x, data):
         """The gain's departure from the measured table's scale, in its sd (the table is a
-        pseudo-observation, ln gain = 0, resampled in the bootstrap as ``_gain``)."""
-        observed = float(data.get("_gain", 0.0)) if data is not None else 0.0
-        return (math.log(max(float(x[0]), 1e-9)) - observed) / self.gain_sd
+        pseudo-observation, ln gain = 0, resampled in the bootstrap as ``_gain``); for many
+        parameter vectors ``x`` (..., k), an array (...)."""
+        observed = data.get("_gain", 0.0) if data is not None else 0.0
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 1:
+            return (math.log(max(float(x[0]), 1e-9)) - float(observed)) / self.gain_sd
+        return (np.log(np.maximum(x[..., 0], 1e-9)) - observed) / self.gain_sd
 
     def _residuals(self, effects, x, data, rows):
         r, pred = super()._residuals(effects, x, data, rows)
         _, names = self.structure(effects)
-        r = np.concatenate([r, self._coef_z(dict(zip(names, x, strict=True)), data)])
+        parts = [r, self._coef_z(self.parameters(names, x), data)]
         if self.gain_sd is not None:
-            r = np.append(r, self._gain_z(x, data))
-        return r, pred
+            parts.append(np.asarray(self._gain_z(x, data))[..., None])
+        return np.concatenate(parts, axis=-1), pred
 
     def _standardised(self, effects, x, data, rows):
         z, pred = super()._standardised(effects, x, data, rows)
@@ -558,26 +567,35 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
             z["_gain"] = self._gain_z(x, data)
         return z, pred
 
-    def simulate(self, fit) -> dict:
-        out = super().simulate(fit)
+    def simulate_many(self, fit, count: int) -> dict:
+        """Replicates of the trials, the surface's coefficients (resampled by their
+        covariance) and, with a measured table, its scale. One draw holds every
+        replicate's numbers in the order one replicate takes them (the trials' noise,
+        the coefficients', the scale's), so the replicates are those of ``count`` calls
+        of :meth:`simulate`, one after the other."""
+        comps = self.obs.components
+        n = len(fit.pred[comps[0]])
         names, _, chol, _ = self._coef_setup()
+        width = n * len(comps)
+        draws = self.rng.standard_normal((count, width + len(names) + (self.gain_sd is not None)))
+        out = self._replicates(fit, draws[:, :width].reshape(count, n, len(comps)))
         p = fit.params()
-        coef = np.array([p[n] for n in names])
-        out["_coef"] = coef + chol @ self.rng.standard_normal(len(names))
+        coef = np.array([p[k] for k in names])
+        out["_coef"] = coef + draws[:, width : width + len(names)] @ chol.T
         if self.gain_sd is not None:
-            out["_gain"] = math.log(float(fit.x[0])) + self.gain_sd * self.rng.standard_normal()
+            out["_gain"] = math.log(float(fit.x[0])) + self.gain_sd * draws[:, -1]
         return out
 
-    def views(self, fit):
-        out = super().views(fit)
+    def view_statistics(self, z):
+        out = super().view_statistics(z)
         # the gain fits the times' level; what the level view would keep is the offset
         # between the half-load and the last tuber's time, the straggling of the last
         # tuber (a heavy tail), which no excitation changes and the bootstrap's Gaussian
         # noise does not reproduce. A measured table's level is the gain's own view below.
         out.pop(("level", "mean"), None)
         if self.gain_sd is not None:
-            z = float(fit.z["_gain"])
-            out[("the measured amplitude table", "its scale")] = (z * z, {"gain": z * z})
+            g = z["_gain"]
+            out[("the measured amplitude table", "its scale")] = (g * g, {"gain": g * g})
         return out
 
     # the surface's coefficients: nuisance parameters (see _coef_z)
@@ -602,7 +620,10 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
         covariance (the runs are pseudo-observations, resampled in the bootstrap)."""
         names, fitted, _, inv_chol = self._coef_setup()
         observed = fitted if data is None or "_coef" not in data else data["_coef"]
-        return inv_chol @ (np.array([p[n] for n in names]) - observed)
+        if np.ndim(p[names[0]]) == 0:
+            return inv_chol @ (np.array([p[n] for n in names]) - observed)
+        # many parameter vectors: each value an array (..., 1)
+        return (np.concatenate([p[n] for n in names], axis=-1) - observed) @ inv_chol.T
 
     def extra_range(self, name: str) -> tuple[float, float, float]:
         if name.startswith("surface_"):
@@ -662,12 +683,22 @@ class HopperProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
 
     def predict(self, effects, x, rows=None) -> dict:
         grid, names = self.structure(effects)
-        p = dict(zip(names, x, strict=True))
+        p = self.parameters(names, x)
         z0 = self._amplitudes(p, *self._trial_arrays(rows))
         x_design = grid.design_at(z0, deck_values(p))
         n = grid.n_coef
+        if np.ndim(p["theta"]) == 0:
+            return {
+                c: x_design @ np.array([p[f"surface_{c}_{k}"] for k in range(n)])
+                for c in self.obs.components
+            }
+        # many parameter vectors: a design matrix and coefficients for each
         return {
-            c: x_design @ np.array([p[f"surface_{c}_{k}"] for k in range(n)])
+            c: np.einsum(
+                "...ij,...j->...i",
+                x_design,
+                np.concatenate([p[f"surface_{c}_{k}"] for k in range(n)], axis=-1),
+            )
             for c in self.obs.components
         }
 

@@ -196,11 +196,10 @@ class InclineProblem(drop_diag.InterleavedHeldOut, drop_diag.Problem):
 
     def predict(self, effects, x, rows=None) -> dict:
         grid, names = self.structure(effects)
-        p = dict(zip(names, x, strict=True))
-        table = self.obs.table if rows is None else self.obs.table.iloc[rows]
-        hours = table["hours"].to_numpy(float) - float(self.obs.table["hours"].mean())
+        p = self.parameters(names, x)
+        hours = self.column("hours", rows) - self.mean_hours()
         mu = p["theta"] + p.get("friction_drift", 0.0) * hours
-        cut = (table["face"].astype(str) == "cut").to_numpy()
+        cut = self.column("face", rows, str) == "cut"
         mu = np.where(cut, mu * p.get("flesh_friction_ratio", 1.0), mu)
         return {"onset": grid.at(mu)}
 
