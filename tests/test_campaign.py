@@ -159,7 +159,7 @@ def test_a_finished_run_is_reused_without_starting_liggghts(tmp_path, pinned_ver
 def test_outputs_that_cannot_be_read_are_an_engine_error_and_no_result(
     tmp_path, pinned_version, monkeypatch
 ):
-    def ran(deck, run_dir, inputs, timeout_s, stop_marker):
+    def ran(deck, run_dir, inputs, timeout_s, stop_marker, reuse=1):
         run_dir.mkdir(parents=True, exist_ok=True)
         return engine.EngineRun(run_dir, 0, 0.1, 0.05)
 
@@ -252,16 +252,9 @@ def test_default_workers_is_at_least_one():
     assert campaign.default_workers() >= 1
 
 
-# --------------------------------------------------------------------------- batches
-def test_runs_are_split_into_interleaved_batches_of_at_most_the_batch_size():
-    assert campaign.batches(list(range(5)), workers=2, batch=16) == [[0, 2, 4], [1, 3]]
-    assert campaign.batches(list(range(5)), workers=1, batch=2) == [[0, 3], [1, 4], [2]]
-    assert campaign.batches([7], workers=4, batch=16) == [[7]]
-    assert campaign.batches([], workers=2, batch=16) == []
-
-
+# --------------------------------------------------------------------------- sessions
 @pytest.mark.liggghts
-def test_a_batched_campaign_files_each_run_and_a_failing_one_fails_alone(tmp_path):
+def test_runs_sharing_a_process_are_each_filed_and_a_failing_one_fails_alone(tmp_path):
     from potatodem.campaign import CampaignError
     from potatodem.executor import ExecutorConfig, configure
 
@@ -269,6 +262,7 @@ def test_a_batched_campaign_files_each_run_and_a_failing_one_fails_alone(tmp_pat
     good = [spec_for(v, extract=extract) for v in (1, 2, 3)]
     bad = spec_for(9, extract=extract, deck="units si\nbogus_command 1\n")
     store = RunStore(tmp_path)
+    engine.close_sessions()
     with configure(ExecutorConfig(workers=1, batch=16)):
         with pytest.raises(CampaignError) as caught:
             execute(store, [good[0], bad, good[1], good[2]])
@@ -285,3 +279,4 @@ def test_a_batched_campaign_files_each_run_and_a_failing_one_fails_alone(tmp_pat
     )
     again = execute(store, good)
     assert all(o.reused for o in again) and len(extract.calls) == 3
+    engine.close_sessions()

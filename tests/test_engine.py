@@ -448,62 +448,89 @@ def test_a_deliberate_quit_counts_as_success_only_with_its_stop_marker(tmp_path)
         engine.run(deck, tmp_path / "unexpected")
 
 
-# --------------------------------------------------------------------------- batches
-def _batch(tmp_path, decks, timeout_s=3600.0):
-    runs = [
-        engine.BatchRun(tmp_path / f"run{i}", deck, {"note.txt": f"run {i}\n"}, timeout_s)
-        for i, deck in enumerate(decks)
-    ]
-    outcomes: dict[int, object] = {}
-    engine.run_batch(runs, lambda i, outcome: outcomes.__setitem__(i, outcome))
-    return runs, outcomes
+# --------------------------------------------------------------------------- sessions
+def _session_runs(tmp_path, decks, timeout_s=3600.0):
+    """Each deck through :func:`engine.run` with a reused process: outcome or error."""
+    outcomes = []
+    for i, deck in enumerate(decks):
+        try:
+            outcomes.append(
+                engine.run(
+                    deck, tmp_path / f"run{i}", {"note.txt": f"run {i}\n"}, timeout_s, reuse=16
+                )
+            )
+        except EngineError as exc:
+            outcomes.append(exc)
+    return outcomes
 
 
-# an ``index`` variable keeps its first value when defined again: the batch must delete it
+# an ``index`` variable keeps its first value when defined again: the session must delete it
 BATCH_DECK = TINY_DECK.replace(
     "variable a equal 2\n", "variable once index VALUE\nvariable a equal v_once*2\n"
 ).replace("N_STEPS", "10")
 
 
+@pytest.fixture
+def fresh_sessions():
+    engine.close_sessions()
+    yield
+    engine.close_sessions()
+
+
 @pytest.mark.liggghts
-def test_decks_of_one_batch_each_keep_their_own_directory_log_screen_and_variables(tmp_path):
+def test_decks_in_one_process_each_keep_their_own_directory_log_screen_and_variables(
+    tmp_path, fresh_sessions
+):
     decks = [BATCH_DECK.replace("VALUE", str(v)) for v in (1, 2, 3)]
-    runs, outcomes = _batch(tmp_path, decks)
-    assert sorted(outcomes) == [0, 1, 2]
-    for i, run in enumerate(runs):
-        outcome = outcomes[i]
+    outcomes = _session_runs(tmp_path, decks)
+    assert len(engine._ALL_SESSIONS) == 1 and engine._ALL_SESSIONS[0].runs == 3
+    for i, outcome in enumerate(outcomes):
+        run_dir = tmp_path / f"run{i}"
         assert isinstance(outcome, engine.EngineRun), outcome
-        # an index variable ignores a redefinition: each deck sees its own value only
-        # because the batch deletes the variables a deck defined before the next one
-        assert (run.run_dir / "out.txt").read_text().split() == ["value", str(2 * (i + 1))]
-        assert (run.run_dir / "in.deck").read_text() == decks[i]
-        assert (run.run_dir / "note.txt").read_text() == f"run {i}\n"
-        log = (run.run_dir / "log.liggghts").read_text()
+        # each deck sees its own value only because the variables of the one before it
+        # were deleted
+        assert (run_dir / "out.txt").read_text().split() == ["value", str(2 * (i + 1))]
+        assert (run_dir / "in.deck").read_text() == decks[i]
+        assert (run_dir / "note.txt").read_text() == f"run {i}\n"
+        log = (run_dir / "log.liggghts").read_text()
         assert log.count("Loop time of") == 1 and f"variable once index {i + 1}" in log
-        assert engine.BATCH_MARK not in (run.run_dir / "screen.txt").read_text()
+        screen = (run_dir / "screen.txt").read_text()
+        assert engine.SESSION_MARK not in screen and "Loop time of" in screen
         assert outcome.loop_time_s > 0 and outcome.wall_time_s >= outcome.loop_time_s
 
 
 @pytest.mark.liggghts
-def test_a_failing_deck_fails_alone_with_its_error_and_the_batch_goes_on(tmp_path):
-    decks = [tiny_deck(10), "units si\nbogus_command 1\n", tiny_deck(20)]
-    runs, outcomes = _batch(tmp_path, decks)
+def test_a_failing_deck_fails_alone_with_its_error_and_the_next_run_starts_anew(
+    tmp_path, fresh_sessions
+):
+    outcomes = _session_runs(
+        tmp_path, [tiny_deck(10), "units si\nbogus_command 1\n", tiny_deck(20)]
+    )
     assert isinstance(outcomes[0], engine.EngineRun)
     assert isinstance(outcomes[2], engine.EngineRun)
-    assert (runs[2].run_dir / "out.txt").read_text().strip() == "value 2"
-    error = outcomes[1]
-    assert isinstance(error, EngineError)
-    assert "ERROR: Unknown command: bogus_command 1" in str(error)
-    assert str(runs[1].run_dir) in str(error)
+    assert (tmp_path / "run2" / "out.txt").read_text().strip() == "value 2"
+    assert isinstance(outcomes[1], EngineError)
+    assert "ERROR: Unknown command: bogus_command 1" in str(outcomes[1])
+    assert str(tmp_path / "run1") in str(outcomes[1])
+    assert len(engine._ALL_SESSIONS) == 1  # the dead one replaced
 
 
 @pytest.mark.liggghts
-def test_a_run_of_a_batch_past_its_timeout_is_killed_and_the_next_one_runs(tmp_path):
-    decks = [tiny_deck(2_000_000_000), tiny_deck(10)]
-    runs, outcomes = _batch(tmp_path, decks, timeout_s=1.0)
+def test_a_run_past_its_timeout_in_a_reused_process_is_killed_and_the_next_one_runs(
+    tmp_path, fresh_sessions
+):
+    outcomes = _session_runs(tmp_path, [tiny_deck(2_000_000_000), tiny_deck(10)], timeout_s=1.0)
     assert isinstance(outcomes[0], EngineError)
     assert "did not finish within 1 s" in str(outcomes[0])
     assert isinstance(outcomes[1], engine.EngineRun)
+
+
+@pytest.mark.liggghts
+def test_a_process_serves_at_most_reuse_runs(tmp_path, fresh_sessions):
+    for i in range(3):
+        engine.run(tiny_deck(5), tmp_path / f"r{i}", reuse=2)
+    assert [s.runs for s in engine._ALL_SESSIONS] == [1]  # the first, after 2 runs, closed
+    assert (tmp_path / "r2" / "out.txt").read_text().strip() == "value 2"
 
 
 def test_only_runs_without_a_quit_and_with_a_plain_path_share_a_process(tmp_path):

@@ -416,6 +416,8 @@ def test_a_command_whose_run_fails_exits_2_naming_it_and_a_rerun_retries_only_it
         tmp_path / "out",
         "--workers",
         "2",
+        "--batch",  # the wrapper judges a deck when its process starts (a failing run in a
+        "1",  # shared process: tests/test_campaign.py)
     )
     failed = potatodem(*args, env={"POTATODEM_LIGGGHTS": str(wrapper)})
     assert failed.returncode == 2 and failed.stdout == ""

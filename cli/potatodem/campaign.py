@@ -20,7 +20,6 @@ import contextlib
 import fcntl
 import hashlib
 import json
-import math
 import os
 import shutil
 import socket
@@ -239,7 +238,9 @@ class RunStore:
         """The finished run's result, or None."""
         return _read_json(self.run_dir(spec) / RESULT)
 
-    def run(self, spec: RunSpec) -> RunOutcome:
+    def run(self, spec: RunSpec, reuse: int = 1) -> RunOutcome:
+        """The run's outcome: reused when finished, else computed (``reuse``: runs one
+        LIGGGHTS process of this thread may serve, see :func:`potatodem.engine.run`)."""
         run_dir = self.run_dir(spec)
         done = run_dir / RESULT
         if done.exists():
@@ -252,16 +253,18 @@ class RunStore:
                 shutil.rmtree(run_dir)
             started = time.time()
             try:
-                result = self._compute(spec, run_dir, started)
+                result = self._compute(spec, run_dir, started, reuse)
             except PotatodemError as exc:
                 self.record_failure(spec, str(exc), started)
                 raise
             write_json_atomic(done, result)
         return RunOutcome(spec, run_dir, result, reused=False)
 
-    def _compute(self, spec: RunSpec, run_dir: Path, started: float) -> dict:
+    def _compute(self, spec: RunSpec, run_dir: Path, started: float, reuse: int) -> dict:
         self._prepare(spec, run_dir, started)
-        outcome = engine.run(spec.deck, run_dir, spec.inputs, spec.timeout_s, spec.stop_marker)
+        outcome = engine.run(
+            spec.deck, run_dir, spec.inputs, spec.timeout_s, spec.stop_marker, reuse=reuse
+        )
         return self._result(spec, run_dir, outcome, started)
 
     def _prepare(self, spec: RunSpec, run_dir: Path, started: float) -> None:
@@ -311,86 +314,6 @@ class RunStore:
             "host": socket.gethostname(),
             "pid": os.getpid(),
         }
-
-    def run_many(self, specs: list[RunSpec]) -> list[dict]:
-        """Run several specs in one LIGGGHTS process (see :func:`potatodem.engine.run_batch`).
-
-        Returns, per spec, ``{"result": ..., "reused": bool}`` or ``{"error": message}``.
-        Each run is locked, prepared, filed (``result.json``) and unlocked on its own, as
-        :meth:`run` does, as soon as it ends: a batch killed half-way keeps every run it
-        finished. A run another process holds is waited for after the batch."""
-        values: list[dict | None] = [None] * len(specs)
-        later: list[int] = []
-        batch: list[int] = []
-        locks: dict[int, contextlib.AbstractContextManager] = {}
-        started: dict[int, float] = {}
-        self.root.mkdir(parents=True, exist_ok=True)
-
-        def release(i: int) -> None:
-            lock = locks.pop(i, None)
-            if lock is not None:
-                lock.__exit__(None, None, None)
-
-        try:
-            for i, spec in enumerate(specs):
-                run_dir = self.run_dir(spec)
-                if (run_dir / RESULT).exists() or not engine.batchable(run_dir, spec.stop_marker):
-                    later.append(i)
-                    continue
-                lock = exclusive_lock(self.lock_path(run_dir.name), blocking=False)
-                if not lock.__enter__():
-                    lock.__exit__(None, None, None)
-                    later.append(i)
-                    continue
-                locks[i] = lock
-                if (run_dir / RESULT).exists():  # finished while we looked
-                    release(i)
-                    later.append(i)
-                    continue
-                if run_dir.exists():  # left over from a killed or failed run
-                    shutil.rmtree(run_dir)
-                started[i] = time.time()
-                self._prepare(spec, run_dir, started[i])
-                batch.append(i)
-
-            def finished(n: int, outcome) -> None:
-                i = batch[n]
-                spec, run_dir = specs[i], self.run_dir(specs[i])
-                try:
-                    if isinstance(outcome, EngineError):
-                        raise outcome
-                    result = self._result(spec, run_dir, outcome, started[i])
-                    write_json_atomic(run_dir / RESULT, result)
-                    values[i] = {"result": result, "reused": False}
-                except PotatodemError as exc:
-                    self.record_failure(spec, str(exc), started[i])
-                    values[i] = {"error": str(exc)}
-                finally:
-                    release(i)
-
-            if batch:
-                engine.run_batch(
-                    [
-                        engine.BatchRun(
-                            self.run_dir(specs[i]),
-                            specs[i].deck,
-                            specs[i].inputs,
-                            specs[i].timeout_s,
-                        )
-                        for i in batch
-                    ],
-                    finished,
-                )
-        finally:
-            for i in list(locks):
-                release(i)
-        for i in later + [i for i in batch if values[i] is None]:
-            try:
-                outcome = self.run(specs[i])
-                values[i] = {"result": outcome.result, "reused": outcome.reused}
-            except PotatodemError as exc:
-                values[i] = {"error": str(exc)}
-        return values
 
     def record_failure(self, spec: RunSpec, message: str, started: float | None = None) -> None:
         """Leave ``error.json`` in the run's directory (which then holds no result)."""
@@ -496,7 +419,7 @@ class RunStore:
         return True
 
 
-def _run_task(root: str, spec: RunSpec, key: str) -> dict:
+def _run_task(root: str, spec: RunSpec, key: str, reuse: int = 1) -> dict:
     """One run, where the executor puts it (this process, a thread, a Dask worker).
 
     Returns the result (``reused`` if another process had finished it) or the error;
@@ -510,29 +433,10 @@ def _run_task(root: str, spec: RunSpec, key: str) -> dict:
                 f"this worker's LIGGGHTS ({engine.version()}) is not the campaign's: run "
                 f"{spec.label} would get another hash; give every worker the same LIGGGHTS"
             )
-        outcome = store.run(spec)
+        outcome = store.run(spec, reuse)
     except PotatodemError as exc:
         return {"error": str(exc)}
     return {"result": outcome.result, "reused": outcome.reused}
-
-
-def _run_batch_task(root: str, specs: list[RunSpec], keys: list[str]) -> list[dict]:
-    """Several runs in one LIGGGHTS process, where the executor puts them; per run what
-    :func:`_run_task` returns."""
-    store = RunStore(Path(root))
-    if len(specs) == 1 or any(spec.key() != key for spec, key in zip(specs, keys, strict=True)):
-        return [_run_task(root, spec, key) for spec, key in zip(specs, keys, strict=True)]
-    return store.run_many(specs)
-
-
-def batches(pending: list[int], workers: int, batch: int) -> list[list[int]]:
-    """Split the runs to do into groups that share a LIGGGHTS process: at most ``batch``
-    runs each, and at least one group per worker (interleaved, so that a campaign ordered
-    by a parameter gives every group a share of its long and short runs)."""
-    if not pending:
-        return []
-    n = max(math.ceil(len(pending) / max(1, batch)), min(max(1, workers), len(pending)))
-    return [pending[k::n] for k in range(n)]
 
 
 def execute(
@@ -565,8 +469,7 @@ def execute(
     failures: list[RunFailure] = []
 
     with executor.for_batch(workers) as runner:
-        groups = batches(pending, runner.config.n_workers, runner.config.batch)
-        backend = runner.backend_for(len(groups))
+        backend = runner.backend_for(len(pending))
         progress = BatchProgress(
             batch_title([s.label for s in specs]),
             total=len(pending),
@@ -579,35 +482,26 @@ def execute(
             progress.reused_run(outcomes[key].spec.label, key)
         if pending:
             store.root.mkdir(parents=True, exist_ok=True)
-        tasks = [
-            (str(store.root), [specs[i] for i in group], [keys[i] for i in group])
-            for group in groups
-        ]
+        reuse = runner.config.batch
+        tasks = [(str(store.root), specs[i], keys[i], reuse) for i in pending]
         try:
-            for n, values in runner.map(_run_batch_task, tasks, backend):
-                group = groups[n]
-                if isinstance(values, PotatodemError):  # the task itself was lost
-                    values = [values] * len(group)
-                for i, value in zip(group, values, strict=True):
-                    spec, key = specs[i], keys[i]
-                    if isinstance(value, PotatodemError):
-                        if store.result(spec) is not None:  # filed before the worker died
-                            value = {"result": store.result(spec), "reused": False}
-                        else:
-                            store.record_failure(spec, str(value))
-                            value = {"error": str(value)}
-                    if "error" in value:
-                        failures.append(RunFailure(spec, store.root / key, value["error"]))
-                        progress.failed(spec.label, value["error"], key)
-                        continue
-                    outcome = RunOutcome(spec, store.root / key, value["result"], value["reused"])
-                    outcomes[key] = outcome
-                    how = (
-                        "reused"
-                        if outcome.reused
-                        else f"ran in {outcome.result['engine']['wall_time_s']:.1f} s"
-                    )
-                    progress.ran(spec.label, how, key)
+            for n, value in runner.map(_run_task, tasks, backend):
+                spec, key = specs[pending[n]], keys[pending[n]]
+                if isinstance(value, PotatodemError):  # the task itself was lost
+                    store.record_failure(spec, str(value))
+                    value = {"error": str(value)}
+                if "error" in value:
+                    failures.append(RunFailure(spec, store.root / key, value["error"]))
+                    progress.failed(spec.label, value["error"], key)
+                    continue
+                outcome = RunOutcome(spec, store.root / key, value["result"], value["reused"])
+                outcomes[key] = outcome
+                how = (
+                    "reused"
+                    if outcome.reused
+                    else f"ran in {outcome.result['engine']['wall_time_s']:.1f} s"
+                )
+                progress.ran(spec.label, how, key)
         finally:
             progress.close()
     if failures:

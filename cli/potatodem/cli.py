@@ -83,9 +83,9 @@ _CAMPAIGN_OPTIONS = [
         type=click.Choice(CLUSTERS),
         default="auto",
         show_default=True,
-        help="Where runs execute: auto (threads; a local Dask cluster for "
-        f"{LOCAL_DASK_MIN_RUNS} batches of runs or more), threads, local (a local Dask "
-        "cluster), slurm or pbs (batch jobs through dask-jobqueue).",
+        help="Where runs execute: auto (threads; a local Dask cluster for batches of "
+        f"{LOCAL_DASK_MIN_RUNS} runs or more), threads, local (a local Dask cluster), slurm "
+        "or pbs (batch jobs through dask-jobqueue).",
     ),
     click.option("--queue", default=None, help="Batch queue/partition (slurm, pbs)."),
     click.option("--walltime", default=None, help="Wall time of one batch job, e.g. 02:00:00."),
@@ -111,8 +111,8 @@ _CAMPAIGN_OPTIONS = [
         type=click.IntRange(1, 10_000),
         default=DEFAULT_BATCH,
         show_default=True,
-        help="Runs that share one LIGGGHTS process at most (one after the other, each in "
-        "its own run directory and log); 1 starts a process per run.",
+        help="Runs one LIGGGHTS process serves at most, one after the other, each in its "
+        "own run directory and log; 1 starts a process per run.",
     ),
     click.option("--quiet", is_flag=True, help="No progress bar or progress lines."),
     _runs_option,

@@ -5,6 +5,7 @@ Nothing else in potatodem touches a LIGGGHTS file format or starts the binary.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
 import ctypes.util
@@ -17,7 +18,6 @@ import signal
 import subprocess
 import threading
 import time
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -190,6 +190,7 @@ def run(
     inputs: dict[str, str] | None = None,
     timeout_s: float = 3600.0,
     stop_marker: str | None = None,
+    reuse: int = 1,
 ) -> EngineRun:
     """Write ``deck_text`` and ``inputs`` into ``run_dir`` and run LIGGGHTS there.
 
@@ -197,12 +198,16 @@ def run(
     abort; the log is kept as ``log.liggghts`` and the screen as ``screen.txt``.
     ``stop_marker``: a line the deck prints before a deliberate ``quit`` (which exits
     with status 1); with it in the log the run counts as a success.
+    ``reuse``: runs one LIGGGHTS process of this thread may serve, one after the other
+    (a :class:`Session`); 1 starts a process for this run alone.
     """
     binary = executable()
     run_dir.mkdir(parents=True, exist_ok=True)
     for name, text in (inputs or {}).items():
         (run_dir / name).write_text(text)
     (run_dir / "in.deck").write_text(deck_text)
+    if reuse > 1 and batchable(run_dir, stop_marker):
+        return _session(reuse).run(run_dir, deck_text, timeout_s)
     command = [binary, "-in", "in.deck", "-log", "log.liggghts", "-echo", "log"]
     stdbuf = shutil.which("stdbuf")
     if stdbuf:
@@ -244,181 +249,149 @@ def run(
     return _finished(run_dir, returncode, wall, stop_marker)
 
 
-# --------------------------------------------------------------------------- batch
-BATCH_MARK = "potatodem-batch"  # the marker lines a batch prints around each run
+# --------------------------------------------------------------------------- sessions
+SESSION_MARK = "potatodem-session"  # the marker lines a session prints around each run
 _VARIABLE = re.compile(r"^\s*variable\s+([A-Za-z_][A-Za-z0-9_]*)\s+(\S+)", re.MULTILINE)
-_BATCH_PATH = re.compile(r"^/[A-Za-z0-9_.+\-/]*$")
-
-
-@dataclass
-class BatchRun:
-    """One run of a batch: what :func:`run` takes, for a directory of its own."""
-
-    run_dir: Path
-    deck: str
-    inputs: dict[str, str] = field(default_factory=dict)
-    timeout_s: float = 3600.0
+_SESSION_PATH = re.compile(r"^/[A-Za-z0-9_.+\-/]*$")
 
 
 def batchable(run_dir: Path, stop_marker: str | None = None) -> bool:
     """Whether a run can share a LIGGGHTS process: no deliberate ``quit`` (it would end the
-    batch) and a directory the batch input can name without quoting."""
-    return stop_marker is None and bool(_BATCH_PATH.fullmatch(str(Path(run_dir).resolve())))
+    process) and a directory the process can be sent to without quoting."""
+    return stop_marker is None and bool(_SESSION_PATH.fullmatch(str(Path(run_dir).resolve())))
 
 
-def _batch_input(runs: Sequence[BatchRun], order: Sequence[int]) -> str:
-    """One input for several decks: each in its own directory and log, ``clear`` between
-    them, the deck's variables deleted after it (``clear`` keeps variables, and an
-    ``index`` variable once defined ignores a redefinition)."""
-    lines = []
-    for n, i in enumerate(order):
-        run = runs[i]
-        if n:
-            lines.append("clear")
-        lines += [
-            f"shell cd {Path(run.run_dir).resolve()}",
-            f'print "{BATCH_MARK} start {i}"',
-            "log log.liggghts",
-            "include in.deck",
-            "log none",
-            f'print "{BATCH_MARK} end {i}"',
-        ]
-        names = dict.fromkeys(m.group(1) for m in _VARIABLE.finditer(run.deck))
-        lines += [f"variable {name} delete" for name in names]
-    return "\n".join(lines) + "\n"
+class Session:
+    """One LIGGGHTS process that runs decks one after the other, read from its stdin.
 
-
-def run_batch(
-    runs: Sequence[BatchRun],
-    on_finished: Callable[[int, EngineRun | EngineError], None],
-) -> None:
-    """Run several decks in one LIGGGHTS process, one after the other (``clear`` between).
-
-    Each run keeps what :func:`run` gives it: its directory with ``in.deck``, its inputs,
-    its own ``log.liggghts`` and ``screen.txt``. ``on_finished(i, outcome)`` is called as
-    soon as run ``i`` ends, with an :class:`EngineRun` or the :class:`EngineError` that
-    failed it, so a caller can file each result while the batch goes on. LIGGGHTS stops at
-    the first ERROR: that run fails alone, and a new process takes the runs after it. A run
-    longer than its ``timeout_s`` is killed and fails the same way.
+    Each run is sent as: ``clear`` (after the first), ``shell cd`` into its directory, its
+    own ``log``, ``include in.deck``, ``log none``, then ``variable ... delete`` for every
+    variable the deck defined (``clear`` keeps variables, and an ``index`` variable once
+    defined ignores a new definition). Marker lines printed around the run give its screen
+    (``screen.txt``) and its span. LIGGGHTS ends at an ERROR: that run fails with it and
+    the session is over; the next run starts another. A run past its time-out is killed
+    with the process.
     """
-    binary = executable()
-    for run in runs:
-        run.run_dir.mkdir(parents=True, exist_ok=True)
-        for name, text in run.inputs.items():
-            (run.run_dir / name).write_text(text)
-        (run.run_dir / "in.deck").write_text(run.deck)
-    remaining = list(range(len(runs)))
-    while remaining:
-        ended = _run_batch_process(binary, runs, remaining, on_finished)
-        if not ended:
-            break
-        remaining = [i for i in remaining if i not in ended]
 
-
-def _run_batch_process(binary, runs, order, on_finished) -> set[int]:
-    """One LIGGGHTS process over ``order``; the indices it ended (finished or failed)."""
-    import tempfile
-
-    with tempfile.TemporaryDirectory(prefix="potatodem-batch-") as tmp:
-        batch_in = Path(tmp) / "batch.in"
-        batch_in.write_text(_batch_input(runs, order))
-        command = [binary, "-in", str(batch_in), "-log", "none", "-echo", "log"]
+    def __init__(self):
+        command = [executable(), "-log", "none", "-echo", "log"]
         stdbuf = shutil.which("stdbuf")
         if stdbuf:
             command = [stdbuf, "-oL", *command]
-        proc = subprocess.Popen(
+        self.proc = subprocess.Popen(
             command,
-            cwd=tmp,
             env=child_environment(),
+            stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
             start_new_session=True,
             preexec_fn=_die_with_parent if os.name == "posix" else None,
             text=True,
             errors="replace",
             bufsize=1,
         )
-        state = {"current": None, "started": 0.0, "timed_out": None}
-        lock = threading.Lock()
-        done = threading.Event()
+        self.runs = 0
+        self.alive = True
 
-        def watchdog() -> None:
-            while not done.wait(0.2):
-                with lock:
-                    i = state["current"]
-                    if i is None or time.perf_counter() - state["started"] <= runs[i].timeout_s:
-                        continue
-                    state["timed_out"] = i
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(proc.pid, signal.SIGKILL)
-                return
+    def run(self, run_dir: Path, deck_text: str, timeout_s: float) -> EngineRun:
+        run_dir = Path(run_dir).resolve()
+        n = self.runs
+        self.runs += 1
+        lines = ["clear"] if n else []
+        lines += [
+            f"shell cd {run_dir}",
+            f'print "{SESSION_MARK} start {n}"',
+            "log log.liggghts",
+            "include in.deck",
+            "log none",
+            f'print "{SESSION_MARK} end {n}"',
+        ]
+        names = dict.fromkeys(m.group(1) for m in _VARIABLE.finditer(deck_text))
+        lines += [f"variable {name} delete" for name in names]
+        timed_out = threading.Event()
 
-        guard = threading.Thread(target=watchdog, daemon=True)
-        guard.start()
-        ended: set[int] = set()
-        screen = None
-        start_mark, end_mark = f"{BATCH_MARK} start ", f"{BATCH_MARK} end "
+        def kill_on_timeout() -> None:
+            timed_out.set()
+            self.kill()
+
+        start = time.perf_counter()
+        timer = threading.Timer(timeout_s, kill_on_timeout)
+        timer.start()
+        ended = False
         try:
-            for line in proc.stdout:
-                if line.startswith(start_mark):
-                    i = int(line[len(start_mark) :])
-                    screen = open(runs[i].run_dir / "screen.txt", "w")
-                    with lock:
-                        state["current"], state["started"] = i, time.perf_counter()
-                elif line.startswith(end_mark):
-                    i = int(line[len(end_mark) :])
-                    with lock:
-                        state["current"] = None
-                        wall = time.perf_counter() - state["started"]
-                    screen.close()
-                    screen = None
-                    ended.add(i)
-                    on_finished(i, _finished(runs[i].run_dir, 0, wall))
-                elif screen is not None:
-                    screen.write(line)
-                    screen.flush()
-            returncode = proc.wait()
+            self.proc.stdin.write("\n".join(lines) + "\n")
+            self.proc.stdin.flush()
+            with open(run_dir / "screen.txt", "w") as screen:
+                started = False
+                for line in self.proc.stdout:
+                    if line.startswith(SESSION_MARK):
+                        if line.split()[1] == "end":
+                            ended = True
+                            break
+                        started = True
+                    elif started:
+                        screen.write(line)
+        except BrokenPipeError:  # the process had ended
+            pass
         except BaseException:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+            self.kill()
             raise
         finally:
-            done.set()
-            if screen is not None:
-                screen.close()
-            proc.stdout.close()
-        failed = state["current"]
-        if failed is not None:
-            ended.add(failed)
-            run = runs[failed]
-            if state["timed_out"] == failed:
-                error = EngineError(
-                    f"LIGGGHTS did not finish within {run.timeout_s:g} s "
-                    f"(run directory {run.run_dir})"
-                )
-            else:
-                wall = time.perf_counter() - state["started"]
-                try:
-                    _finished(run.run_dir, returncode or 1, wall)
-                    error = EngineError(f"LIGGGHTS failed (run directory {run.run_dir})")
-                except EngineError as exc:
-                    error = exc
-            on_finished(failed, error)
-        elif not ended or returncode != 0:
-            # the process died outside any run (it could not start, or was killed between
-            # two runs): say so for the first run it did not reach, so the batch moves on
-            first = next(i for i in order if i not in ended)
-            ended.add(first)
-            on_finished(
-                first,
-                EngineError(
-                    f"LIGGGHTS stopped before this run (exit status {returncode}; "
-                    f"run directory {runs[first].run_dir})"
-                ),
+            timer.cancel()
+        wall = time.perf_counter() - start
+        if timed_out.is_set():
+            raise EngineError(
+                f"LIGGGHTS did not finish within {timeout_s:g} s (run directory {run_dir})"
             )
-        return ended
+        if not ended:  # LIGGGHTS stopped inside this run
+            self.alive = False
+            returncode = self.proc.wait()
+            _finished(run_dir, returncode or 1, wall)  # raises with its ERROR line
+            raise EngineError(f"LIGGGHTS stopped (run directory {run_dir})")
+        return _finished(run_dir, 0, wall)
+
+    def kill(self) -> None:
+        self.alive = False
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        self.proc.wait()
+
+    def close(self) -> None:
+        """End the process: its stdin closed, LIGGGHTS exits."""
+        if self.alive:
+            self.alive = False
+            with contextlib.suppress(OSError):
+                self.proc.stdin.close()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.kill()
+
+
+_SESSIONS = threading.local()
+_ALL_SESSIONS: list[Session] = []  # closed when this process exits
+
+
+def _session(reuse: int) -> Session:
+    """This thread's session, a new one once it has served ``reuse`` runs or died."""
+    session = getattr(_SESSIONS, "current", None)
+    if session is None or not session.alive or session.runs >= reuse:
+        if session is not None:
+            session.close()
+            _ALL_SESSIONS.remove(session)
+        session = Session()
+        _SESSIONS.current = session
+        _ALL_SESSIONS.append(session)
+    return session
+
+
+@atexit.register
+def close_sessions() -> None:
+    """End every session's process (also called when a command's campaign is over)."""
+    for session in list(_ALL_SESSIONS):
+        session.close()
+    _ALL_SESSIONS.clear()
+    _SESSIONS.__dict__.clear()
 
 
 def _finished(

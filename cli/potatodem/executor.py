@@ -11,11 +11,12 @@ then sends every batch of runs to the executor in force, which picks a backend:
   (``LocalCluster``), an existing scheduler (``--scheduler ADDRESS``) or a SLURM/PBS
   cluster through dask-jobqueue (``--cluster slurm|pbs``).
 
-A task is a group of runs that share one LIGGGHTS process (at most ``batch`` runs, see
-:func:`potatodem.campaign.batches`). With the default ``--cluster auto`` a local Dask
-cluster is started only for at least :data:`LOCAL_DASK_MIN_RUNS` such tasks, since its
-start-up (about 1.5 s on two cores) costs more than it saves on a few; once started it
-serves every later batch of the command. Dask is imported only when it is used.
+With the default ``--cluster auto`` a local Dask cluster is started only for a batch of at
+least :data:`LOCAL_DASK_MIN_RUNS` runs to compute, since its start-up (about 1.5 s on two
+cores) costs more than it saves on a few short runs; once started it serves every later
+batch of the command. Dask is imported only when it is used. Wherever a run executes, the
+thread running it keeps its LIGGGHTS process for up to ``batch`` runs
+(:class:`potatodem.engine.Session`).
 """
 
 from __future__ import annotations
@@ -33,14 +34,14 @@ from potatodem.errors import PotatodemError
 CLUSTERS = ("auto", "threads", "local", "slurm", "pbs")
 JOBQUEUE = ("slurm", "pbs")
 # A local Dask cluster starts in about 1.5 s (scheduler, worker processes, imports):
-# worth it from this many tasks (groups of runs) at once (see benchmarks/executor.py).
+# worth it from this many runs in one batch (see benchmarks/executor.py).
 LOCAL_DASK_MIN_RUNS = 16
 # Cores and memory of one batch job when neither the options nor the Dask config say.
 DEFAULT_JOB_CORES = 1
 DEFAULT_JOB_MEMORY = "2GiB"
 SCHEDULER_TIMEOUT_S = 30
-# Runs that share one LIGGGHTS process at most (``--batch``): a process starts in about
-# 0.55 s on two cores, a quick drop loops for about 0.2 s (see benchmarks/overhead.py).
+# Runs one LIGGGHTS process serves at most, one after the other (``--batch``): a process
+# starts in 0.1-0.5 s, a quick drop loops for about 0.2 s (see benchmarks/overhead.py).
 DEFAULT_BATCH = 16
 
 
