@@ -114,9 +114,9 @@ test: setup browser
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 # Only the tests that run the real LIGGGHTS binary on small decks, with the full deck-size
-# sweep (marked sweep, which the default selection leaves out).
+# sweep and the long blind cases (marked sweep and slow, which make test leaves out).
 smoke: setup
-	$(BIN)/python -m pytest -m "liggghts or sweep"
+	$(BIN)/python -m pytest -m "liggghts or sweep or slow"
 
 lint: setup
 	$(BIN)/ruff check .

@@ -89,11 +89,15 @@ def hopper_rig(rig):
     return hopper_diag.HopperRigDiag(rig.dataset, rig.preset, rig.store, workers=2)
 
 
+@pytest.mark.slow
 def test_concealed_amplitude_drift_on_the_hopper_is_found_blind(hopper_rig, tmp_path):
-    """Discharges of 8 tubers in random voltage order, the bowl's amplitude sagging over the
-    session; one amplitude gain still matches every voltage's mean discharge time within
-    its replicate sd. A CI-sized protocol: 3 voltages x 6 repeats over 144 min and a drift
-    of 0.2 per hour (the case: 7 x 5 over 140 min, 0.15 per hour)."""
+    """(make smoke: its LIGGGHTS discharges take minutes; the hopper diagnosis's search,
+    gate and confirmation run in make test on a drawn flow surface, in
+    tests/test_diagnosis_hopper.py.) Discharges of 8 tubers in random voltage order, the
+    bowl's amplitude sagging over the session; one amplitude gain still matches every
+    voltage's mean discharge time within its replicate sd. A CI-sized protocol: 3 voltages
+    x 6 repeats over 144 min and a drift of 0.2 per hour (the case: 7 x 5 over 140 min,
+    0.15 per hour)."""
     from dataclasses import replace
 
     case = replace(

@@ -241,11 +241,17 @@ def _refine(t, z, a, b, g, sigma) -> tuple[tuple[int, int], tuple[int, int]]:
     (a0, a1), (b0, b1) = a, b
     penalty = (_EXCLUDE_SIGMAS * sigma) ** 2
     best = None
+    before: dict[int, float] = {}  # each split's fits once: the first flight's end k ...
+    after: dict[int, float] = {}  # ... and the second's start m
     for k in range(max(a0 + MIN_FLIGHT_FRAMES, a1 - _REFINE_FRAMES), a1 + _REFINE_FRAMES + 1):
         for m in range(max(k, b0 - _REFINE_FRAMES), b0 + _REFINE_FRAMES + 1):
             if b1 - m < MIN_FLIGHT_FRAMES or m > b1:
                 continue
-            cost = _sse(t, z, a0, k, g) + _sse(t, z, m, b1, g) + penalty * (m - k)
+            if k not in before:
+                before[k] = _sse(t, z, a0, k, g)
+            if m not in after:
+                after[m] = _sse(t, z, m, b1, g)
+            cost = before[k] + after[m] + penalty * (m - k)
             if best is None or cost < best[0]:
                 best = (cost, k, m)
     if best is None:
