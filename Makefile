@@ -128,6 +128,8 @@ format: setup
 
 benchmark: setup
 	$(BIN)/python benchmarks/overhead.py --preset $(PRESET)
+	$(BIN)/python benchmarks/overhead.py --preset $(PRESET) --batch 1
+	$(BIN)/python benchmarks/diagnose_speed.py --runs $(OUT)/runs --preset $(PRESET) --repeat 3
 	$(BIN)/python benchmarks/guide.py
 	$(BIN)/python benchmarks/friction.py
 	$(BIN)/python benchmarks/shapes.py

@@ -253,6 +253,20 @@ def get_case(case_id: str) -> DropCase | InclineCase:
 DROP_MASS_SD_FRACTION = 0.09
 
 
+def _weighings(rng, mass_g: float, n: int) -> np.ndarray:
+    """``n`` weighings (g, to the scale's 0.1 g) scattered about the clump's mass and with it
+    as their median exactly: pairs the same amount either side, and the middle one (two for
+    an even ``n``) at the mass. The drops are of that median specimen, so every synthetic
+    drop case of one rig has the same specimen and shares its grids' runs."""
+    centre = round(float(mass_g), 1)
+    middle = 1 if n % 2 else 2
+    offsets = np.abs(
+        np.round(rng.normal(0.0, DROP_MASS_SD_FRACTION * centre, (n - middle) // 2), 1)
+    )
+    values = np.concatenate([centre - offsets, np.full(middle, centre), centre + offsets])
+    return np.round(values[rng.permutation(n)], 1)
+
+
 def _trial_plan(case: DropCase, rng, mass_g: float) -> pd.DataFrame:
     heights = np.repeat(np.asarray(case.heights_mm, float), case.trials_per_height)
     order = rng.permutation(len(heights))
@@ -263,7 +277,7 @@ def _trial_plan(case: DropCase, rng, mass_g: float) -> pd.DataFrame:
             "elapsed_min": order * case.minutes_per_trial,
             "release_height_mm": heights,
             "face": "skin",
-            "mass_g": np.round(rng.normal(mass_g, DROP_MASS_SD_FRACTION * mass_g, len(heights)), 1),
+            "mass_g": _weighings(rng, mass_g, len(heights)),
         }
     )
     return table.sort_values("order").reset_index(drop=True)
