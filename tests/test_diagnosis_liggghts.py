@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 from potatodem.campaign import RunStore
 from potatodem.datasets import load_dataset
@@ -48,6 +49,26 @@ def _blind(rig, case_id, seed, tmp_path):
     plot = "residuals.png" if answer["test"] == "drop" else f"residuals-{answer['test']}.png"
     assert (tmp_path / "out" / plot).stat().st_size > 10_000
     return answer, result
+
+
+def test_the_blind_drop_cases_grids_rise_with_the_restitution_at_every_height(rig):
+    """The diagnosis's drop grids for the specimen the synthetic weighings describe (their
+    median is the clump's mass), at the cases' release heights: built here once, and
+    reused by the blind cases below. The rebound rises with the restitution, and the
+    speed-dependent model's grid covers the same heights."""
+    case = synth.get_case("drop-null")
+    plan = synth._trial_plan(
+        case, np.random.default_rng(0), rig.clump_info["mass"]["clump_mass_at_dataset_density_g"]
+    )
+    specimen = drop_model.DropRig(rig.dataset, rig.preset, rig.store, workers=2, trials=plan)
+    heights = np.asarray(case.heights_mm) / 1000.0
+    base = specimen.grid(drop_model.BASE, heights)
+    rebound = base.values["rebound"]
+    assert rebound.shape == (len(base.theta), len(heights))
+    assert np.all(np.diff(rebound, axis=0) > 0)
+    stiffness = specimen.grid(drop_model.STIFFNESS, heights)
+    assert np.allclose(stiffness.heights_m, base.heights_m)
+    assert np.all(np.isfinite(stiffness.values["rebound"]))
 
 
 def test_concealed_frame_rate_is_found_blind(rig, tmp_path):

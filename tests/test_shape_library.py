@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -45,15 +46,30 @@ def cache():
     return cache_dir()
 
 
+class _Clumps26(Mapping):
+    """Every subtype at the dataset's mean size, 26 spheres, as the quick preset builds it;
+    each built when first asked for (a cold build takes ~10 s a subtype: the first test of
+    each subtype pays for its own, not one test for all eight)."""
+
+    def __init__(self, dataset):
+        self.dataset, self.built = dataset, {}
+
+    def __getitem__(self, name: str) -> Clump:
+        if name not in self.built:
+            size = specimen_size(self.dataset, name)[0]
+            self.built[name] = build_clump(name, size, QUICK.clump_spheres, QUICK.clump_grid_points)
+        return self.built[name]
+
+    def __iter__(self):
+        return iter(SUBTYPES)
+
+    def __len__(self) -> int:
+        return len(SUBTYPES)
+
+
 @pytest.fixture(scope="module")
-def clumps_26(cache, dutch15) -> dict[str, Clump]:
-    """Every subtype at the dataset's mean size, 26 spheres, as the quick preset builds it."""
-    return {
-        name: build_clump(
-            name, specimen_size(dutch15, name)[0], QUICK.clump_spheres, QUICK.clump_grid_points
-        )
-        for name in SUBTYPES
-    }
+def clumps_26(cache, dutch15) -> Mapping[str, Clump]:
+    return _Clumps26(dutch15)
 
 
 # --------------------------------------------------------------------------- exact solids

@@ -370,27 +370,33 @@ class Session:
 
 _SESSIONS = threading.local()
 _ALL_SESSIONS: list[Session] = []  # closed when this process exits
+_ALL_LOCK = threading.Lock()
 
 
 def _session(reuse: int) -> Session:
-    """This thread's session, a new one once it has served ``reuse`` runs or died."""
+    """This thread's session, a new one once it has served ``reuse`` runs or died.
+
+    Sessions whose process has ended (their thread's exit kills them: ``PDEATHSIG``) are
+    reaped and forgotten here."""
     session = getattr(_SESSIONS, "current", None)
     if session is None or not session.alive or session.runs >= reuse:
-        if session is not None:
-            session.close()
-            _ALL_SESSIONS.remove(session)
-        session = Session()
+        with _ALL_LOCK:
+            for old in [s for s in _ALL_SESSIONS if s is session or s.proc.poll() is not None]:
+                old.close()
+                _ALL_SESSIONS.remove(old)
+            session = Session()
+            _ALL_SESSIONS.append(session)
         _SESSIONS.current = session
-        _ALL_SESSIONS.append(session)
     return session
 
 
 @atexit.register
 def close_sessions() -> None:
     """End every session's process (also called when a command's campaign is over)."""
-    for session in list(_ALL_SESSIONS):
-        session.close()
-    _ALL_SESSIONS.clear()
+    with _ALL_LOCK:
+        for session in list(_ALL_SESSIONS):
+            session.close()
+        _ALL_SESSIONS.clear()
     _SESSIONS.__dict__.clear()
 
 
