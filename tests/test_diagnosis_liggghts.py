@@ -90,6 +90,18 @@ def test_null_case_accepts_nothing(rig, tmp_path):
     assert all(not c["accepted"] for c in result["candidates"])
 
 
+def test_the_guide_grid_rises_with_the_restitution_at_the_studys_heights(guide_rig):
+    """The guide's grid at the blind case's release heights (built here once, reused by the
+    case below): after the collision the target's share of the speed rises with the
+    restitution and the striker's falls, at every height."""
+    case = synth.get_case("guide-mass-ratio")
+    grid = guide_rig.grid(np.asarray(case.heights_mm) / 1000.0)
+    assert grid.heights_m.min() < case.heights_mm[0] / 1000.0  # with its margins either side
+    assert np.all(np.diff(grid.theta) > 0)
+    assert np.all(np.diff(grid.values["target"], axis=0) > 0)
+    assert np.all(np.diff(grid.values["striker"], axis=0) < 0)
+
+
 def test_concealed_mass_ratio_on_the_guide_is_found_blind(guide_rig, tmp_path):
     """Pairs of weighed tubers of unequal mass, collided as such in LIGGGHTS (the target's
     density scaled); the model's spheres are equal."""
