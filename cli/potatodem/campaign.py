@@ -261,13 +261,6 @@ class RunStore:
         return RunOutcome(spec, run_dir, result, reused=False)
 
     def _compute(self, spec: RunSpec, run_dir: Path, started: float, reuse: int) -> dict:
-        self._prepare(spec, run_dir, started)
-        outcome = engine.run(
-            spec.deck, run_dir, spec.inputs, spec.timeout_s, spec.stop_marker, reuse=reuse
-        )
-        return self._result(spec, run_dir, outcome, started)
-
-    def _prepare(self, spec: RunSpec, run_dir: Path, started: float) -> None:
         run_dir.mkdir(parents=True)
         write_json_atomic(
             run_dir / STARTED,
@@ -279,11 +272,9 @@ class RunStore:
                 "pid": os.getpid(),
             },
         )
-
-    def _result(
-        self, spec: RunSpec, run_dir: Path, outcome: engine.EngineRun, started: float
-    ) -> dict:
-        """The run's result from its finished engine run (raises for a run that fails)."""
+        outcome = engine.run(
+            spec.deck, run_dir, spec.inputs, spec.timeout_s, spec.stop_marker, reuse=reuse
+        )
         if spec.max_lost_atoms is not None and outcome.lost_atoms > spec.max_lost_atoms:
             raise EngineError(
                 f"{outcome.lost_atoms} atoms left the domain (at most {spec.max_lost_atoms} "
