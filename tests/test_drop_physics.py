@@ -17,20 +17,27 @@ def test_frictionless_sphere_with_e_07_rebounds_to_e_squared_of_350_mm(tmp_path)
     # rebound by up to +-0.6 % (measured: 169.4-171.5 mm for releases 0.02 mm apart at
     # 40 steps per contact): the rebound is averaged over four release phases, a quarter
     # of the distance the sphere falls in one time step apart.
-    card, sphere, preset = study_card(restitution=0.7), one_sphere(0.014), get_preset("quick")
-    speed = (2 * 9.81 * 0.35) ** 0.5
-    step = drop.drop_spec(card, sphere, 0.35, preset, label="sphere").parameters["time_step_s"]
-    heights = [0.35 + k * speed * step / 4 for k in range(4)]
     store = RunStore(tmp_path)
+    rebound = sphere_rebound_mm(store, study_card(restitution=0.7), get_preset("quick"))
+    assert rebound == pytest.approx(0.7**2 * 350.0, rel=0.01)
+
+
+def sphere_rebound_mm(store, card, preset, height_m=0.35):
+    """A 14 mm sphere's rebound from ``height_m``, the mean over four releases a quarter of
+    a time step of fall apart: where the impact falls within a time step moves a single
+    run's rebound by up to 1 % (172.8 to 174.9 mm at e = 0.707 from 350 mm)."""
+    sphere = one_sphere(0.014)
+    speed = (2 * 9.81 * height_m) ** 0.5
+    step = drop.drop_spec(card, sphere, height_m, preset, label="sphere").parameters["time_step_s"]
     rebounds = []
-    for h in heights:
+    for h in [height_m + k * speed * step / 4 for k in range(4)]:
         out = store.run(drop.drop_spec(card, sphere, h, preset, label="sphere")).result[
             "observables"
         ]
         assert out["release_gap_mm"] == pytest.approx(h * 1000, abs=0.2)
         assert out["impact_speed_m_s"] == pytest.approx((2 * 9.81 * h) ** 0.5, rel=0.01)
-        rebounds.append(drop.rebound_at_nominal(out, h) * 0.35 / h)
-    assert sum(rebounds) / 4 == pytest.approx(0.7**2 * 350.0, rel=0.01)
+        rebounds.append(drop.rebound_at_nominal(out, h) * height_m / h)
+    return sum(rebounds) / 4
 
 
 def test_a_clump_rebounds_lower_than_a_sphere_with_the_same_pair_coefficient(tmp_path):
@@ -42,11 +49,8 @@ def test_a_clump_rebounds_lower_than_a_sphere_with_the_same_pair_coefficient(tmp
     )
     store = RunStore(tmp_path)
     clump_out = store.run(drop.drop_spec(study_card(0.707), clump, 0.35, preset, "clump"))
-    sphere_out = store.run(
-        drop.drop_spec(study_card(0.707), one_sphere(0.014), 0.35, preset, "sphere")
-    )
     clump_rebound = drop.rebound_at_nominal(clump_out.result["observables"], 0.35)
-    sphere_rebound = drop.rebound_at_nominal(sphere_out.result["observables"], 0.35)
+    sphere_rebound = sphere_rebound_mm(store, study_card(0.707), preset)
     assert sphere_rebound == pytest.approx(0.707**2 * 350.0, rel=0.01)
     assert clump_rebound < 0.9 * sphere_rebound
 

@@ -16,7 +16,6 @@ class Preset:
     name: str
     clump_spheres: int  # spheres per multisphere clump
     clump_grid_points: int  # candidate grid along the clump's long axis
-    template_mc_tries: int  # LIGGGHTS Monte Carlo tries for a template's mass properties
     sweep_points: int  # points of a one-parameter sweep
     time_step_fraction: float  # of the Rayleigh time step
     output_interval_s: float  # sampling of body trajectories
@@ -51,7 +50,6 @@ PRESETS = {
         name="smoke",
         clump_spheres=10,
         clump_grid_points=16,
-        template_mc_tries=100_000,
         sweep_points=3,
         time_step_fraction=0.20,
         output_interval_s=0.002,
@@ -72,7 +70,6 @@ PRESETS = {
         name="quick",
         clump_spheres=26,
         clump_grid_points=24,
-        template_mc_tries=300_000,
         sweep_points=5,
         time_step_fraction=0.20,
         output_interval_s=0.001,
@@ -92,7 +89,6 @@ PRESETS = {
         name="paper",
         clump_spheres=50,
         clump_grid_points=32,
-        template_mc_tries=1_000_000,
         sweep_points=7,
         time_step_fraction=0.20,
         output_interval_s=0.0005,

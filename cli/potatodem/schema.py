@@ -19,6 +19,7 @@ not written out whole (``f"tests.{TEST}.guide_{prop}"``).
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 import re
 import sys
@@ -1199,6 +1200,11 @@ def find(parts: tuple[str, ...] | str) -> Key | None:
     """
     if isinstance(parts, str):
         parts = tuple(parts.split("."))
+    return _find(tuple(parts))
+
+
+@functools.lru_cache(maxsize=8192)
+def _find(parts: tuple[str, ...]) -> Key | None:  # KEYS is a constant tuple
     candidates = [k for k in KEYS if k.matches(parts)]
     if not candidates:
         return None

@@ -21,6 +21,7 @@ from potatodem.materials import ATOM_TYPES, MaterialCard, check_range
 from potatodem.presets import Preset
 from potatodem.resources import meshes_dir
 from potatodem.shapes import Clump
+from potatodem.shapes.clump import TEMPLATE_TRIES
 
 GRAVITY_M_S2 = 9.81
 PLATE_SIZE_M = 0.4
@@ -128,6 +129,7 @@ def drop_spec(
         ),
     )
     centre_z = release_height_m + shape.com_above_lowest_m
+    template = clump.liggghts_template(card.density_kg_m3) if clump.n_spheres > 1 else None
     # the centre of mass is placed in a thin slab (all_in no); a slab of the bounding
     # sphere's thickness with all_in yes fails when LIGGGHTS's own bounding radius (a
     # randomised estimate) exceeds the exact one by more than the slack
@@ -154,7 +156,9 @@ def drop_spec(
         "single_sphere": clump.n_spheres == 1,
         "sphere_radius_m": float(clump.radii_m[0]),
         "density_kg_m3": card.density_kg_m3,
-        "mc_tries": preset.template_mc_tries,
+        "template_tries": TEMPLATE_TRIES,
+        "template_mass_kg": template.mass_kg if template else None,
+        "template_inertia_kg_m2": template.inertia_kg_m2 if template else None,
         "release_region": [-reach, reach, -reach, reach, centre_z - half, centre_z + half],
         "release_tolerance_mm": RELEASE_TOLERANCE_M * 1000,
         "print_every": print_every,
@@ -166,8 +170,8 @@ def drop_spec(
     }
     deck = engine.render("drop.in.j2", context)
     inputs = {"plate.stl": (meshes_dir() / PLATE_MESH).read_text()}
-    if clump.n_spheres > 1:
-        inputs["clump.txt"] = "\n".join(clump.to_template_lines()) + "\n"
+    if template:
+        inputs["clump.txt"] = "\n".join(template.lines) + "\n"
     return RunSpec(
         label=label,
         deck=deck,

@@ -348,7 +348,7 @@ def hopper_spec(
         "curvature_deg": CURVATURE_DEG,
         "crossings_file": CROSSINGS_FILE,
         "outlet_axis_z_m": 0.5 * rig.height_m,
-        **mix.deck_context(preset.template_mc_tries, distribution_seed=seeds[1]),
+        **mix.deck_context(distribution_seed=seeds[1]),
         "n_clumps": n_clumps,
         "per_event": per_event,
         "event_steps": event_steps,

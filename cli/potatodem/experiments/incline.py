@@ -44,6 +44,7 @@ from potatodem.experiments.drop import DropGeometry, box_floor_m
 from potatodem.materials import ATOM_TYPES, MaterialCard, check_range
 from potatodem.presets import Preset
 from potatodem.shapes import Clump
+from potatodem.shapes.clump import TEMPLATE_TRIES
 
 GRAVITY_M_S2 = 9.81
 EXTRACTOR = "incline/1"
@@ -227,6 +228,7 @@ def incline_spec(
     tilt_s = protocol.time_to_angle_s(protocol.max_angle_deg)
     tilt_rounds = int(math.ceil(tilt_s / (check_steps * dt)))
     centre_z = RELEASE_GAP_M + shape.com_above_lowest_m
+    template = clump.liggghts_template(card.density_kg_m3)
     # the centre of mass is placed in a thin slab (all_in no: see the drop test)
     half = RELEASE_TOLERANCE_M / 2.0
     side = INSERT_SPREAD_M
@@ -249,7 +251,9 @@ def incline_spec(
         "clump_file": "clump.txt",
         "n_spheres": clump.n_spheres,
         "density_kg_m3": card.density_kg_m3,
-        "mc_tries": preset.template_mc_tries,
+        "template_tries": TEMPLATE_TRIES,
+        "template_mass_kg": template.mass_kg,
+        "template_inertia_kg_m2": template.inertia_kg_m2,
         "rotation_locked": bool(rotation_locked),
         "rolling_model": rolling_model,
         "rolling_torsion": bool(rolling_torsion),
@@ -277,7 +281,7 @@ def incline_spec(
         **replicate_seeds(replicate),
     }
     deck = engine.render("incline.in.j2", context)
-    inputs = {"clump.txt": "\n".join(clump.to_template_lines()) + "\n"}
+    inputs = {"clump.txt": "\n".join(template.lines) + "\n"}
     return RunSpec(
         label=label,
         deck=deck,

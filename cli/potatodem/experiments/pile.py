@@ -142,7 +142,7 @@ def pile_spec(
         "gravity_m_s2": GRAVITY_M_S2,
         "plate_mesh": "plate.stl",
         "walls_mesh": "walls.stl",
-        **mix.deck_context(preset.template_mc_tries),
+        **mix.deck_context(),
         "n_clumps": n_clumps,
         "inserts": inserts,
         "fill_region": [-inner, inner, -inner, inner, INSERT_GAP_M, top],

@@ -215,7 +215,7 @@ def repose_spec(
         "gravity_m_s2": GRAVITY_M_S2,
         "plate_mesh": "plate.stl",
         "cylinder_mesh": "cylinder.stl",
-        **mix.deck_context(preset.template_mc_tries, distribution_seed=seeds[1]),
+        **mix.deck_context(distribution_seed=seeds[1]),
         "n_clumps": g.n_clumps,
         "per_event": per_event,
         "event_steps": event_steps,

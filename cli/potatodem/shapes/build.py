@@ -70,13 +70,23 @@ def build_clump(
 
     ``grid_points``: resolution of the candidate grid of the initial cover.
     """
-    solid = build_solid(name, size)
     path = cache_dir() / "clumps" / f"{_key(name, size, n_spheres, grid_points)}.json"
     if use_cache and path.exists():
         data = json.loads(path.read_text())
+        if "semi_axes_m" in data:  # the fitted solid (its sizes' fit samples 0.4 s)
+            solid = CutSolid(tuple(data["semi_axes_m"]), SUBTYPES[name][1])
+        else:  # an entry from before the solid was kept: keep it now
+            solid = build_solid(name, size)
+            from potatodem.campaign import write_json_atomic
+
+            try:
+                write_json_atomic(path, {**data, "semi_axes_m": list(solid.semi_axes_m)})
+            except OSError:
+                pass
         return Clump(
             np.array(data["centres_m"]), np.array(data["radii_m"]), tuple(data["faces"]), solid
         )
+    solid = build_solid(name, size)
     cover = fill_with_spheres(solid, n_spheres, grid_points=grid_points)
     refined = refine_clump(
         cover,
@@ -98,6 +108,7 @@ def build_clump(
                 "centres_m": clump.centres_m,
                 "radii_m": clump.radii_m,
                 "faces": list(faces),
+                "semi_axes_m": list(solid.semi_axes_m),
             },
         )
     return clump
@@ -178,9 +189,42 @@ class ClumpReport:
 
 
 def report(name: str, clump: Clump, density_kg_m3: float = 1200.0) -> ClumpReport:
+    """The clump's accuracy report, computed once per clump and density (``reports/`` in
+    the clump cache: its face-coverage and face-count samples cost 0.3 s)."""
+    digest = hashlib.sha256(
+        repr(
+            (
+                "clump-report/2",
+                name,
+                clump.centres_m.tolist(),
+                clump.radii_m.tolist(),
+                clump.faces,
+                repr(clump.solid),
+                float(density_kg_m3),
+            )
+        ).encode()
+    ).hexdigest()[:24]
+    path = cache_dir() / "reports" / f"{digest}.json"
+    try:
+        data = json.loads(path.read_text())
+        data["inertia_errors"] = tuple(data["inertia_errors"])
+        return ClumpReport(**data)
+    except (OSError, ValueError, TypeError, KeyError):
+        pass
+    out = _report(name, clump, density_kg_m3)
+    from potatodem.campaign import write_json_atomic
+
+    try:
+        write_json_atomic(path, out.to_dict())
+    except OSError:  # a read-only cache: compute every time
+        pass
+    return out
+
+
+def _report(name: str, clump: Clump, density_kg_m3: float) -> ClumpReport:
     from potatodem.shapes.library import planar_face_count
 
-    props = clump.mass_properties(density_kg_m3, n=400_000, seed=99)
+    props = clump.box_properties(density_kg_m3, n=400_000, seed=99)
     union, solid = props["clump"], props["solid"]
     eig_u = np.linalg.eigvalsh(union["inertia_kg_m2"])
     eig_s = np.linalg.eigvalsh(solid["inertia_kg_m2"])

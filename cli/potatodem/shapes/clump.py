@@ -20,6 +20,27 @@ from potatodem.shapes.solid import CutSolid
 SKIN = "skin"
 CUT_FACE = "cut"
 
+# LIGGGHTS's fewest Monte Carlo tries for a multisphere template (fewer is an error). The
+# decks give each template its mass and inertia (:meth:`Clump.liggghts_template`), so the
+# tries only weigh the spheres' volumes for CFD coupling, which no deck here uses; 300 000
+# tries cost 0.17 s of every run.
+TEMPLATE_TRIES = 1000
+
+
+@dataclass(frozen=True)
+class LiggghtsTemplate:
+    """A clump as a deck gives it to ``fix particletemplate/multisphere``.
+
+    ``lines`` are the template file's rows, centred on the clump's centre of mass (with a
+    mass and inertia given, LIGGGHTS takes the file's origin as the centre of mass); the
+    decks give ``mass_kg`` and ``inertia_kg_m2`` as ``mass M use_density inertia_tensor
+    ...``.
+    """
+
+    lines: tuple[str, ...]
+    mass_kg: float
+    inertia_kg_m2: tuple[float, ...]  # Ixx Ixy Ixz Iyy Iyz Izz, as ``inertia_tensor`` takes them
+
 
 @dataclass(frozen=True)
 class Clump:
@@ -61,10 +82,11 @@ class Clump:
     def mass_properties(self, density_kg_m3: float, n: int = 200_000, seed: int = 3) -> dict:
         """Volume, centre of mass and inertia tensor of the sphere union and of the solid.
 
-        Monte Carlo over the solid's ellipsoid box; returns both so that the clump's
-        volume and inertia errors can be stated. The answer is a fixed function of the
-        spheres, the solid, the density, ``n`` and ``seed``: it is kept in the clump cache
-        (``props/``), as floats that read back exactly, and computed once.
+        Monte Carlo: the union by sampling its spheres, the solid over its ellipsoid's
+        box. The answer is a fixed function of the spheres, the solid, the density, ``n``
+        and ``seed``: it is kept in the clump cache (``props/``), as floats that read back
+        exactly, and computed once. The clump's accuracy against its solid is stated from
+        :meth:`box_properties`.
         """
         import hashlib
         import json
@@ -74,7 +96,7 @@ class Clump:
         digest = hashlib.sha256(
             repr(
                 (
-                    "mass-properties/1",
+                    "mass-properties/3",
                     self.centres_m.tolist(),
                     self.radii_m.tolist(),
                     None if self.frame is None else np.asarray(self.frame).tolist(),
@@ -104,6 +126,15 @@ class Clump:
         return out
 
     def _mass_properties(self, density_kg_m3: float, n: int, seed: int) -> dict:
+        return {
+            "clump": self._union_properties(density_kg_m3, n, seed),
+            "solid": self.box_properties(density_kg_m3, n, seed)["solid"],
+        }
+
+    def box_properties(self, density_kg_m3: float, n: int, seed: int) -> dict:
+        """Volume, centre of mass and inertia of the union and of the solid from the same
+        points thrown into the solid's ellipsoid box: the two share their sampling error,
+        so their ratio (the clump's accuracy) is sharper than either (not cached)."""
         a = np.asarray(self.solid.semi_axes_m)
         lo = (self.centres_m - self.radii_m[:, None]).min(axis=0)
         hi = (self.centres_m + self.radii_m[:, None]).max(axis=0)
@@ -133,6 +164,50 @@ class Clump:
             }
         return out
 
+    def _union_properties(self, density_kg_m3: float, n: int, seed: int) -> dict:
+        """Volume, centre of mass and inertia of the sphere union, by sampling each sphere.
+
+        About ``n`` points in all, shared among the spheres by volume, each point weighed by
+        one over the number of spheres that hold it: the sum over spheres is then the
+        integral over their union, each overlap counted once. Five times less scatter
+        than the same number of points thrown into the bounding box (0.1 % in mass, 0.3 %
+        in the principal moments at 200 000 points on a 26-sphere clump, between seeds).
+        """
+        rng = np.random.default_rng([seed, 1])
+        centres, radii = self.centres_m, self.radii_m
+        volumes = 4.0 / 3.0 * np.pi * radii**3
+        counts = np.maximum(256, np.round(n * volumes / volumes.sum())).astype(int)
+        if len(radii) == 1:  # a sphere: exact
+            mass = density_kg_m3 * float(volumes[0])
+            return {
+                "volume_m3": float(volumes[0]),
+                "com_m": np.array(centres[0], dtype=float),
+                "inertia_kg_m2": 0.4 * mass * float(radii[0]) ** 2 * np.eye(3),
+                "mass_kg": mass,
+            }
+        m0, m1, m2 = 0.0, np.zeros(3), np.zeros((3, 3))
+        for centre, radius, volume, k in zip(centres, radii, volumes, counts, strict=True):
+            u = rng.normal(size=(k // 2, 3))
+            u /= np.linalg.norm(u, axis=1)[:, None]
+            u *= (radius * rng.random(k // 2) ** (1.0 / 3.0))[:, None]
+            u = np.concatenate([u, -u])  # point pairs about the centre: a lone sphere's
+            k = len(u)  # centre of mass comes out exact
+            x = centre + u
+            holders = (((x[:, None, :] - centres[None]) ** 2).sum(axis=2) <= radii**2).sum(axis=1)
+            w = volume / k / np.maximum(holders, 1)
+            m0 += w.sum()
+            m1 += w @ x
+            m2 += x.T @ (w[:, None] * x)
+        com = m1 / m0
+        spread = m2 / m0 - np.outer(com, com)
+        mass = density_kg_m3 * m0
+        return {
+            "volume_m3": float(m0),
+            "com_m": com,
+            "inertia_kg_m2": mass * (np.trace(spread) * np.eye(3) - spread),
+            "mass_kg": float(mass),
+        }
+
     def extent_m(self, direction=(0.0, 0.0, -1.0)) -> float:
         """Extent of the clump along ``direction`` (metres), measured from the frame origin."""
         return float((self.centres_m @ np.asarray(direction) + self.radii_m).max())
@@ -150,6 +225,24 @@ class Clump:
                 row += f" {flesh_type if face == CUT_FACE else 1}"
             lines.append(row)
         return lines
+
+    def liggghts_template(self, density_kg_m3: float) -> LiggghtsTemplate:
+        """The clump's template for a deck: the spheres about its centre of mass, and its
+        mass and inertia tensor (about the centre of mass, in the template's axes) from
+        :meth:`mass_properties`, the values the tool's own geometry uses. LIGGGHTS's own
+        Monte Carlo estimate of them (a fresh one every run) is not made."""
+        props = self.mass_properties(1.0)["clump"]  # mass and inertia scale with density
+        com = np.asarray(props["com_m"])
+        mass = float(density_kg_m3) * float(props["volume_m3"])
+        inertia = float(density_kg_m3) * np.asarray(props["inertia_kg_m2"])
+        centred = replace(self, centres_m=self.centres_m - com)
+        return LiggghtsTemplate(
+            lines=tuple(centred.to_template_lines()),
+            mass_kg=mass,
+            inertia_kg_m2=tuple(
+                float(inertia[i, j]) for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+            ),
+        )
 
 
 def fill_with_spheres(

@@ -18,7 +18,7 @@ import numpy as np
 
 from potatodem.presets import Preset
 from potatodem.shapes.build import build_clump, encode_radii
-from potatodem.shapes.clump import Clump
+from potatodem.shapes.clump import TEMPLATE_TRIES, Clump
 from potatodem.shapes.library import SUBTYPES, PieceSize
 
 SIZE_CLASS_SPREAD = math.sqrt(1.5)
@@ -69,7 +69,7 @@ class MixEntry:
     @functools.cached_property
     def volume_m3(self) -> float:
         """Volume of the sphere union (Monte Carlo, computed once)."""
-        return float(self.clump.mass_properties(1.0, n=100_000)["clump"]["volume_m3"])
+        return float(self.clump.mass_properties(1.0)["clump"]["volume_m3"])
 
 
 @dataclass(frozen=True)
@@ -87,8 +87,16 @@ class ClumpMix:
             out[e.subtype] = out.get(e.subtype, 0.0) + e.number_fraction
         return out
 
+    def liggghts_templates(self) -> list:
+        """Each entry's clump as a deck gives it to LIGGGHTS (see ``Clump.liggghts_template``)."""
+        return [e.clump.liggghts_template(self.density_kg_m3) for e in self.entries]
+
     def template_files(self) -> dict[str, str]:
-        return {e.file_name: "\n".join(e.clump.to_template_lines()) + "\n" for e in self.entries}
+        """The template file of each entry, centred on its clump's centre of mass."""
+        return {
+            e.file_name: "\n".join(t.lines) + "\n"
+            for e, t in zip(self.entries, self.liggghts_templates(), strict=True)
+        }
 
     def min_radius_m(self) -> float:
         return min(e.clump.min_radius_m for e in self.entries)
@@ -98,13 +106,13 @@ class ClumpMix:
         bounding radius)."""
         reach = []
         for e in self.entries:
-            com = e.clump.mass_properties(1.0, n=50_000)["clump"]["com_m"]
+            com = e.clump.mass_properties(1.0)["clump"]["com_m"]
             reach.append(
                 float(np.max(np.linalg.norm(e.clump.centres_m - com, axis=1) + e.clump.radii_m))
             )
         return max(reach)
 
-    def deck_context(self, mc_tries: int, distribution_seed: int = 1000003) -> dict:
+    def deck_context(self, distribution_seed: int = 1000003) -> dict:
         """Values for ``partials/clump_mix.j2``."""
         if len(self.entries) > len(TEMPLATE_SEEDS):
             raise ValueError("more templates than seeds")
@@ -115,8 +123,12 @@ class ClumpMix:
                 "n_spheres": e.clump.n_spheres,
                 "file": e.file_name,
                 "type": i + 1,
+                "mass_kg": template.mass_kg,
+                "inertia_kg_m2": template.inertia_kg_m2,
             }
-            for i, e in enumerate(self.entries)
+            for i, (e, template) in enumerate(
+                zip(self.entries, self.liggghts_templates(), strict=True)
+            )
         ]
         distribution: list = []
         for t, w in zip(templates, self.mass_fractions(), strict=True):
@@ -126,7 +138,7 @@ class ClumpMix:
             "distribution": distribution,
             "n_templates": len(templates),
             "density_kg_m3": self.density_kg_m3,
-            "mc_tries": mc_tries,
+            "template_tries": TEMPLATE_TRIES,
             "seed_mix": distribution_seed,
         }
 

@@ -844,7 +844,7 @@ def calibrate_friction(
 
 def write_outputs(result: dict, card, calibrated, out_dir: Path) -> None:
     """result.json, the LIGGGHTS include file and the plot, each written atomically."""
-    from potatodem import plots  # matplotlib only when writing
+    from potatodem.plotcache import cached_plot
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -863,7 +863,13 @@ def write_outputs(result: dict, card, calibrated, out_dir: Path) -> None:
             calibrated=calibrated,
         ),
     )
-    plots.friction_plot(result, plot)
+    cached_plot(
+        "friction",
+        result,
+        ("preset", "mode", "sweep", "fit", "measured", "calibrated", "confirmation", "trace"),
+        plot,
+        _draw_friction,
+    )
     write_json_atomic(out_dir / "result.json", result)
 
 
@@ -941,3 +947,9 @@ def summary(result: dict) -> str:
     for w in eng["warnings"]:
         tail.append(f"  LIGGGHTS warning: {w}")
     return "\n".join(head) + "\n" + _render(table) + "\n".join(tail)
+
+
+def _draw_friction(payload: dict, path: Path) -> None:
+    from potatodem import plots  # matplotlib only when a plot is drawn
+
+    plots.friction_plot(payload, path)

@@ -650,7 +650,7 @@ def _guide_info(shape: guide.GuideGeometry, card, dataset) -> dict:
 
 def write_outputs(result: dict, card, out_dir: Path) -> None:
     """result.json, the LIGGGHTS include file and the plot, each written atomically."""
-    from potatodem import plots  # matplotlib only when writing
+    from potatodem.plotcache import cached_plot
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -677,7 +677,13 @@ def write_outputs(result: dict, card, out_dir: Path) -> None:
             ],
         ),
     )
-    plots.guide_plot(result, plot)
+    cached_plot(
+        "guide",
+        result,
+        ("preset", "sweep", "fits", "measured", "calibrated", "consistency", "validation"),
+        plot,
+        _draw_guide,
+    )
     write_json_atomic(out_dir / "result.json", result)
 
 
@@ -743,3 +749,9 @@ def summary(result: dict) -> str:
     for w in eng["warnings"]:
         tail.append(f"  LIGGGHTS warning: {w}")
     return "\n".join(head) + "\n" + _render(table) + "\n".join(tail)
+
+
+def _draw_guide(payload: dict, path: Path) -> None:
+    from potatodem import plots  # matplotlib only when a plot is drawn
+
+    plots.guide_plot(payload, path)

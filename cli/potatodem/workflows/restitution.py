@@ -372,7 +372,7 @@ def restitution_trend(rows: list[dict]) -> dict:
 
 def write_outputs(result: dict, card, out_dir: Path) -> None:
     """result.json, the LIGGGHTS include file and the plot, each written atomically."""
-    from potatodem import plots  # matplotlib only when writing
+    from potatodem.plotcache import cached_plot
 
     out_dir.mkdir(parents=True, exist_ok=True)
     include = out_dir / "material-card.liggghts"
@@ -396,5 +396,17 @@ def write_outputs(result: dict, card, out_dir: Path) -> None:
             ],
         ),
     )
-    plots.restitution_plot(result, plot)
+    cached_plot(
+        "restitution",
+        result,
+        ("preset", "sweep", "fit", "measured", "calibrated", "confirmation", "validation"),
+        plot,
+        _draw_restitution,
+    )
     write_json_atomic(out_dir / "result.json", result)
+
+
+def _draw_restitution(payload: dict, path: Path) -> None:
+    from potatodem import plots  # matplotlib only when a plot is drawn
+
+    plots.restitution_plot(payload, path)
