@@ -353,7 +353,11 @@ def bulk_mix(subtypes) -> ClumpMix:
 
 def bulk_specs(card, dataset, mix: ClumpMix, n_clumps: int) -> dict[str, RunSpec]:
     rig = hopper.HopperRig.from_dataset(dataset, SMOKE)
-    geometry = repose.ReposeGeometry.from_preset(SMOKE, dataset, n_clumps=n_clumps)
+    # the whole cylinder: a quarter of the smoke one is narrower than the largest piece
+    # (refused, see test_a_quarter_cylinder_too_narrow_for_the_largest_piece_is_refused)
+    geometry = replace(
+        repose.ReposeGeometry.from_preset(SMOKE, dataset, n_clumps=n_clumps), symmetry=1
+    )
     return {
         "pile": _insertion_only(
             pile.pile_spec(card, mix, n_clumps, SMOKE, "pile of extremes"),
@@ -386,6 +390,13 @@ def _run_bulk(card, dataset, tmp_path, subtypes, n_clumps: int):
     specs = bulk_specs(card, dataset, mix, n_clumps)
     outcomes = execute(RunStore(tmp_path), list(specs.values()), WORKERS)
     check_bulk(dict(zip(specs, outcomes, strict=True)), mix, n_clumps)
+
+
+def test_a_quarter_cylinder_too_narrow_for_the_largest_piece_is_refused(card, dutch15):
+    geometry = repose.ReposeGeometry.from_preset(SMOKE, dutch15, n_clumps=6)
+    assert geometry.symmetry == 4
+    with pytest.raises(PotatodemError, match="quarter of a .* cylinder is too narrow"):
+        repose.repose_spec(card, bulk_mix(DEFAULT_BULK), geometry, SMOKE, "repose of extremes")
 
 
 def test_bulk_decks_insert_every_clump_of_the_extreme_pieces(card, dutch15, tmp_path):

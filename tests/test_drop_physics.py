@@ -73,3 +73,27 @@ def test_rebound_rises_with_the_pair_restitution(tmp_path):
         for e in (0.7, 0.8, 0.9)
     ]
     assert rebounds[0] < rebounds[1] < rebounds[2]
+
+
+def test_liggghts_takes_the_templates_mass_and_inertia_as_given(tmp_path):
+    """The deck's ``mass`` and ``inertia_tensor`` reach LIGGGHTS: its log reports them, not
+    an estimate of its own (its tries are then the fewest it accepts)."""
+    import re
+
+    import numpy as np
+
+    preset = get_preset("smoke")
+    clump = fill_with_spheres(single_cut_normal(0.05, 0.04, 0.028), preset.clump_spheres)
+    card = study_card(0.707)
+    outcome = RunStore(tmp_path).run(drop.drop_spec(card, clump, 0.05, preset, "clump"))
+    log = (outcome.run_dir / "log.liggghts").read_text()
+    template = clump.liggghts_template(card.density_kg_m3)
+    mass = float(re.search(r"mass = ([0-9.eE+-]+),", log).group(1))
+    moments = re.search(r"Principal moments of inertia_: ([^\n]+)", log).group(1)
+    i = template.inertia_kg_m2
+    tensor = np.array([[i[0], i[1], i[2]], [i[1], i[3], i[4]], [i[2], i[4], i[5]]])
+    assert mass == pytest.approx(template.mass_kg, rel=1e-6)
+    assert sorted(float(v) for v in moments.split(",")) == pytest.approx(
+        sorted(np.linalg.eigvalsh(tensor)), rel=1e-5
+    )
+    assert not any("ntry" in w for w in outcome.result["engine"]["warnings"])

@@ -174,3 +174,61 @@ def test_template_lines_carry_x_y_z_r_and_optionally_the_flesh_type(clump_10):
 def test_a_clump_needs_at_least_one_sphere(piece):
     with pytest.raises(ValueError, match="at least one sphere"):
         fill_with_spheres(piece, 0)
+
+
+# --------------------------------------------------------------------------- mass properties
+
+
+def _spheres(centres, radii):
+    return fill_with_spheres(single_cut_normal(L, W, T), 1).__class__(
+        np.array(centres, dtype=float),
+        np.array(radii, dtype=float),
+        tuple(SKIN for _ in radii),
+        single_cut_normal(L, W, T),
+    )
+
+
+def test_a_lone_sphere_has_its_exact_volume_centre_and_inertia():
+    props = _spheres([[0.01, -0.02, 0.003]], [0.014])._union_properties(DENSITY, 1000, 0)
+    volume = 4 / 3 * math.pi * 0.014**3
+    assert props["volume_m3"] == pytest.approx(volume, rel=1e-12)
+    np.testing.assert_allclose(props["com_m"], [0.01, -0.02, 0.003], rtol=1e-12)
+    np.testing.assert_allclose(
+        props["inertia_kg_m2"], 0.4 * DENSITY * volume * 0.014**2 * np.eye(3), rtol=1e-12
+    )
+
+
+def test_two_apart_spheres_have_their_summed_volume_and_centre_exactly():
+    clump = _spheres([[-0.02, 0, 0], [0.02, 0, 0]], [0.01, 0.005])
+    props = clump._union_properties(DENSITY, 200_000, 0)
+    v1, v2 = 4 / 3 * math.pi * 0.01**3, 4 / 3 * math.pi * 0.005**3
+    assert props["volume_m3"] == pytest.approx(v1 + v2, rel=1e-12)
+    com = (-0.02 * v1 + 0.02 * v2) / (v1 + v2)
+    np.testing.assert_allclose(props["com_m"], [com, 0, 0], atol=1e-12)
+    # about the x axis: the spheres' own moments; about y: plus the parallel-axis terms
+    ixx = 0.4 * DENSITY * (v1 * 0.01**2 + v2 * 0.005**2)
+    iyy = ixx + DENSITY * (v1 * (-0.02 - com) ** 2 + v2 * (0.02 - com) ** 2)
+    np.testing.assert_allclose(np.diag(props["inertia_kg_m2"]), [ixx, iyy, iyy], rtol=5e-3)
+
+
+def test_two_overlapping_spheres_count_their_lens_once():
+    r, d = 0.01, 0.012
+    props = _spheres([[0, 0, 0], [d, 0, 0]], [r, r])._union_properties(DENSITY, 200_000, 0)
+    lens = math.pi * (4 * r + d) * (2 * r - d) ** 2 / 12
+    assert props["volume_m3"] == pytest.approx(2 * 4 / 3 * math.pi * r**3 - lens, rel=3e-3)
+    np.testing.assert_allclose(props["com_m"], [d / 2, 0, 0], atol=2e-5)
+
+
+def test_a_liggghts_template_is_centred_on_the_centre_of_mass_with_its_mass_and_inertia(
+    clump_26,
+):
+    template = clump_26.liggghts_template(DENSITY)
+    props = clump_26.mass_properties(1.0)["clump"]
+    rows = np.array([[float(v) for v in line.split()] for line in template.lines])
+    np.testing.assert_allclose(rows[:, :3], clump_26.centres_m - props["com_m"], atol=1e-11)
+    np.testing.assert_allclose(rows[:, 3], clump_26.radii_m, rtol=1e-8)
+    assert template.mass_kg == pytest.approx(DENSITY * props["volume_m3"], rel=1e-12)
+    i = DENSITY * props["inertia_kg_m2"]
+    assert template.inertia_kg_m2 == pytest.approx(
+        (i[0, 0], i[0, 1], i[0, 2], i[1, 1], i[1, 2], i[2, 2]), rel=1e-12
+    )

@@ -37,6 +37,9 @@ INSTALL_HINT = (
 HARMLESS_WARNINGS = (
     "Energy calculated for multisphere particles is currently not correct",
     "Using 'neigh_modify every 1 delay 0 check yes' setting during minimization",
+    # the decks give each template its mass and inertia: the tries only weigh the spheres'
+    # volumes for CFD coupling (potatodem.shapes.clump.TEMPLATE_TRIES)
+    "fix particletemplate/multisphere: ntry is very low",
 )
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+\-]*(/[A-Za-z0-9_][A-Za-z0-9_.+\-]*)*$")
 

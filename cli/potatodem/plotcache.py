@@ -73,6 +73,7 @@ def cached_plot(
     if stored.is_file():
         _copy_atomic(stored, path)
         return True
+    path.parent.mkdir(parents=True, exist_ok=True)
     draw(payload, path)
     try:
         _copy_atomic(path, stored)

@@ -171,6 +171,13 @@ def repose_spec(
             f"a {g.inner_diameter_m * 1000:.0f} mm cylinder is too narrow for the largest clump "
             f"({2 * bounding * 1000:.0f} mm across)"
         )
+    if g.symmetry == 4 and inner < 1.05 * (bounding * (1.0 + math.sqrt(2.0)) + MIRROR_CLEARANCE_M):
+        # a clump's bounding sphere must fit between both mirror planes and the wall
+        raise PotatodemError(
+            f"a quarter of a {g.inner_diameter_m * 1000:.0f} mm cylinder is too narrow for the "
+            f"largest clump ({2 * bounding * 1000:.0f} mm across): use the whole cylinder "
+            "(repose symmetry 1) or a larger repose scale"
+        )
     if g.plate_size_m < g.inner_diameter_m + 4 * bounding:
         raise PotatodemError("the plate must be wider than the cylinder by two clumps each side")
     fill_zlo = INSERT_GAP_M

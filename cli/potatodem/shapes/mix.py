@@ -11,6 +11,7 @@ fractions, so number proportions are converted with each class's mass.
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 from dataclasses import dataclass
 
@@ -62,9 +63,16 @@ class MixEntry:
     number_fraction: float
     clump: Clump  # already scaled
 
-    @property
+    @functools.cached_property
     def file_name(self) -> str:
-        return f"clump_{self.subtype}_{round(self.scale * 1000):04d}.txt"
+        """``clump_<subtype>_<scale x 1000>_<digest of the spheres>.txt``: two entries of one
+        subtype and scale but different spheres never share a template file."""
+        digest = hashlib.sha256(
+            np.ascontiguousarray(np.column_stack([self.clump.centres_m, self.clump.radii_m]))
+            .astype("<f8")
+            .tobytes()
+        ).hexdigest()[:8]
+        return f"clump_{self.subtype}_{round(self.scale * 1000):04d}_{digest}.txt"
 
     @functools.cached_property
     def volume_m3(self) -> float:
