@@ -242,15 +242,56 @@ def test_the_bootstrap_refits_its_replicates_together_as_one_at_a_time():
         assert all(np.array_equal(one[c], data[c][i]) for c in comps)
 
 
-def test_summary_level_cannot_test_camera_effects():
+def study_summary(dof=True) -> DropObservations:
+    """The study's three drop means (n = 5 each) as summary rows."""
     table = pd.DataFrame(
         {"release_height_mm": [300.0, 350.0, 400.0], "rebound_mm": [144.0, 175.0, 202.0]}
     )
     table["height_m"] = table["release_height_mm"] / 1000
     table["rebound"] = table["rebound_mm"] / table["release_height_mm"]
     table["rebound_sigma"] = [3.3 / 5**0.5 / 300, 4.8 / 5**0.5 / 350, 6.7 / 5**0.5 / 400]
+    if dof:
+        table["rebound_dof"] = 4.0
     table["hours"] = 0.0
-    obs = DropObservations("summary", table, {}, ("rebound",), "summary")
+    return DropObservations("summary", table, {}, ("rebound",), "summary")
+
+
+@pytest.mark.parametrize("dof", [1.0, 4.0, 29.0])
+def test_a_t_residual_becomes_the_normal_score_of_its_probability(dof):
+    from scipy import stats
+
+    t = np.array([-25.0, -3.1, -1.0, 0.0, 0.4, 2.776, 12.0])
+    z = drop_diag.t_as_normal(t, dof)
+    np.testing.assert_allclose(stats.norm.cdf(z), stats.t.cdf(t, dof), rtol=1e-9, atol=1e-300)
+    np.testing.assert_allclose(drop_diag.normal_as_t(z, dof), t, rtol=1e-9)
+    assert np.all(np.abs(z) <= np.abs(t))  # a t residual is never more surprising
+
+
+def test_a_summary_mean_counts_its_sds_own_uncertainty():
+    """Five replicates' sd is itself uncertain: the same misfit weighs less as a t residual
+    with four degrees of freedom than as a normal one, and the bootstrap draws the means
+    from that t, so their standardised residuals are the normal draws again."""
+    known, t4 = (
+        drop_diag.Problem(study_summary(dof), GRIDS, np.random.default_rng(0), bootstrap=49)
+        for dof in (False, True)
+    )
+    x = np.array([0.5])
+    data = known._data()
+    z_known = known._standardised((), x, data, None)[0]["rebound"]
+    z_t = t4._standardised((), x, data, None)[0]["rebound"]
+    np.testing.assert_allclose(z_t, drop_diag.t_as_normal(z_known, 4.0))
+    fit = t4.fit(())
+    noise = np.random.default_rng(1).standard_normal((5, 3, 1))
+    sims = t4._replicates(fit, noise)
+    back = np.stack(
+        [t4._standardised((), fit.x, {"rebound": sims["rebound"][i]}, None)[0]["rebound"]
+         for i in range(5)]
+    )  # fmt: skip
+    np.testing.assert_allclose(back, noise[..., 0], atol=1e-9)
+
+
+def test_summary_level_cannot_test_camera_effects():
+    obs = study_summary()
     problem = drop_diag.Problem(obs, GRIDS, np.random.default_rng(0), bootstrap=49)
     why = problem.applicable()
     assert why["camera-scale"] and why["frame-rate"] and why["session-drift"]

@@ -4,6 +4,8 @@ bad per-swing rows."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -110,9 +112,12 @@ def test_the_study_summary_breaks_momentum_and_a_lighter_target_explains_it():
     problem = guide_diag.GuideProblem(obs, GRIDS, np.random.default_rng(0), 99)
     (flag,) = problem.conservation()
     assert flag["significant"] and "momentum" in flag["view"]
-    fit = problem.fit(("specimen-mass-size",))
+    fit, base = problem.fit(("specimen-mass-size",)), problem.fit(())
     assert fit.params()["target_mass_ratio"] == pytest.approx(0.907, abs=0.01)
-    assert fit.chi2 < 0.05 * problem.fit(()).chi2
+    # the summary means are t residuals (n = 5: their sds are uncertain): the lighter
+    # target passes the BIC gate by far and takes out most of the target's misfit
+    assert base.chi2 - fit.chi2 > drop_diag.GATE_BIC + math.log(fit.n) + 20
+    assert np.sum(fit.z["target"] ** 2) < 0.2 * np.sum(base.z["target"] ** 2)
 
 
 def _write_trials(tmp_path, rows):

@@ -185,3 +185,8 @@ def test_face_grids_predict_each_trial_from_its_own_face():
     assert at == pytest.approx([0.2, 0.5, 0.2])
     assert both.at("ratio", [0.3], 0.7) == pytest.approx([0.5])  # no faces: the primary
     assert both.bounds == (theta[0], theta[-1]) and sorted(both.runs) == ["run-0.2", "run-0.5"]
+
+
+def test_summary_rows_carry_the_degrees_of_freedom_of_their_sd():
+    obs = load_drop(load_dataset("dutch15"))
+    assert list(obs.table["rebound_dof"]) == list(obs.table["n"].astype(float) - 1.0)

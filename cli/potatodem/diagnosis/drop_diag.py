@@ -37,6 +37,23 @@ ALPHA = 0.05
 # importing scipy.stats: a second of the command's start)
 CHI2_95 = special.chdtri(1, 1 - 0.95)
 TIE_BIC = 2.0
+
+
+def t_as_normal(t: np.ndarray, dof) -> np.ndarray:
+    """The normal score of a Student-t value: Phi^-1(F_t(t; dof)), from the nearer tail
+    (exact to the last digit far out; past 37 sds of the normal it stops growing)."""
+    t = np.asarray(t, dtype=float)
+    tail = special.ndtri(np.maximum(special.stdtr(dof, -np.abs(t)), 1e-300))  # <= 0
+    return np.where(t < 0, tail, -tail)
+
+
+def normal_as_t(z: np.ndarray, dof) -> np.ndarray:
+    """The inverse of :func:`t_as_normal`: the Student-t value of a normal score."""
+    z = np.asarray(z, dtype=float)
+    tail = special.stdtrit(dof, special.ndtr(-np.abs(z)))  # <= 0
+    return np.where(z < 0, tail, -tail)
+
+
 # a triggering view counts as resolved when it is no longer significant, or when the
 # candidate removed all but this fraction of its statistic (what remains is below the
 # simulation's own precision, e.g. a 0.02 % drop-height bias from frame sampling, and is
@@ -241,15 +258,36 @@ class Problem:
             self._cache["whitener"] = w
         return self._cache["whitener"]
 
+    def dof(self, c: str) -> np.ndarray | None:
+        """Degrees of freedom of each summary row's sd of component ``c`` (its replicates
+        less one), or None where the noise counts as known (trial-level recordings: the
+        scatter pooled over every replicate)."""
+        if self.obs.level != "summary" or f"{c}_dof" not in self.obs.table.columns:
+            return None
+        return self.column(f"{c}_dof")
+
+    def _z(self, c: str, y: np.ndarray, pred: np.ndarray, rows=None, as_normal=True) -> np.ndarray:
+        """Standardised residuals of component ``c``. A summary row's mean is standardised
+        by its own sample sd (sd / sqrt(n)), which is itself uncertain: the residual is then
+        Student-t with n - 1 degrees of freedom, and is given as the normal score of the
+        same probability (:func:`t_as_normal`), so every chi-square, gate and bootstrap
+        downstream stays exact. Three means of five replicates each more than three sds
+        off the model (t = 3.1) are 29 in chi-square as normal residuals, 13 as t residuals."""
+        s = self.sigma(c)
+        if not np.isscalar(s) and rows is not None:
+            s = s[rows]
+        z = (y - pred) / s
+        dof = self.dof(c)
+        if dof is None or not as_normal:
+            return z
+        return t_as_normal(z, dof if rows is None else dof[rows])
+
     def _standardised(self, effects, x, data, rows) -> tuple[dict, dict]:
         pred = self.predict(effects, x, rows)
         z = {}
         for c in self.obs.components:
             y = data[c] if rows is None else data[c][rows]
-            s = self.sigma(c)
-            if not np.isscalar(s) and rows is not None:
-                s = s[rows]
-            z[c] = (y - pred[c]) / s
+            z[c] = self._z(c, y, pred[c], rows)
         return z, pred
 
     def _residuals(self, effects, x, data, rows) -> tuple[np.ndarray, dict]:
@@ -443,7 +481,12 @@ class Problem:
         if w is not None:  # correlated across components as the recordings are
             noise = noise @ np.linalg.inv(w).T
         comps = self.obs.components
-        return {c: fit.pred[c] + self.sigma(c) * noise[..., i] for i, c in enumerate(comps)}
+        out = {}
+        for i, c in enumerate(comps):
+            dof = self.dof(c)
+            draw = noise[..., i] if dof is None else normal_as_t(noise[..., i], dof)
+            out[c] = fit.pred[c] + self.sigma(c) * draw
+        return out
 
     def fit_many(self, effects, data: dict) -> tuple[np.ndarray, np.ndarray, dict]:
         """:meth:`fit` of ``effects`` to many data sets at once (``data``: as
@@ -603,21 +646,21 @@ class Problem:
         standardised residual (the prediction's bias; the noise averages out), and the
         same in the user's unit (:meth:`heldout_error`)."""
         data = self._data()
+        by = self.heldout_groups.get(candidate, self.default_group)
         tests, preds = [], []
-        for train, test in self.folds():
+        for train, test in self.candidate_folds(by):
             f = self.fit(effects, rows=train)
             tests.append(test)
             preds.append(self._residuals(effects, f.x, data, test)[1])
         test = np.concatenate(tests)
         pred = {c: np.concatenate([p[c] for p in preds]) for c in preds[0]}
         used = [c for c in (components or self.obs.components) if c in self.obs.components]
-        by = self.heldout_groups.get(candidate, self.default_group)
         groups = self._groups(test, by)
         bias = []
         for c in used:
-            s = self.sigma(c)
-            s = s[test] if not np.isscalar(s) else s
-            z = (data[c][test] - pred[c]) / s
+            # the bias in sds of the mean, linear (a ratio of biases is the gate: the
+            # likelihood's t-to-normal transform would compress a large bias more)
+            z = self._z(c, data[c][test], pred[c], test, as_normal=False)
             bias.extend(float(z[g].mean()) for g in groups)
         bias = np.array(bias)
         return {
@@ -626,6 +669,20 @@ class Problem:
             "components": used,
             "conditions": CONDITION_NAMES.get(by, by),
         }
+
+    def candidate_folds(self, by: str) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The held-out check's folds along the candidate's own covariate: a drift must
+        predict a third of the session from the other two (contiguous thirds by session
+        time, each held out in turn), whatever the test holds out otherwise
+        (:meth:`folds`)."""
+        if by == "session" and "hours" in self.obs.table.columns:
+            hours = self.obs.table["hours"].to_numpy(float)
+            if np.unique(hours).size >= 3:
+                key = np.digitize(hours, np.quantile(hours, [1 / 3, 2 / 3]))
+                folds = [(np.flatnonzero(key != k), np.flatnonzero(key == k)) for k in range(3)]
+                if all(len(train) and len(test) for train, test in folds):
+                    return folds
+        return self.folds()
 
     def folds(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """(train, test) pairs the held-out score pools: the one :meth:`split` here (the
@@ -644,6 +701,11 @@ class Problem:
         return "heights"
 
     def heldout_phrase(self, before: dict, after: dict) -> str:
+        if before["conditions"] == CONDITION_NAMES["session"]:  # candidate_folds
+            return (
+                "the rebound error of each third of the session, predicted from the other "
+                f"two, fell from {before['rebound_mm']:.1f} to {after['rebound_mm']:.1f} mm"
+            )
         _, _, held = self.split()
         heights = ", ".join(f"{h:g}" for h in held)
         return (

@@ -217,6 +217,7 @@ def _summary(dataset) -> DropObservations:
         table[c] = signed_sqrt(mean / h0)
         # the delta method: d sqrt(H/H0) = dH / (2 sqrt(H H0))
         table[f"{c}_sigma"] = sd / np.sqrt(n) / (2.0 * np.sqrt(np.maximum(mean, 1e-3) * h0))
+        table[f"{c}_dof"] = n - 1.0  # the sd's own uncertainty (Problem.dof)
     table["height_m"] = h0 / 1000.0
     table["hours"] = 0.0
     return DropObservations(

@@ -320,6 +320,7 @@ def _summary(dataset) -> DropObservations:
     table["rebound_sigma"] = (
         table["rebound_sd_mm"] / np.sqrt(table["n"].astype(float)) / table["release_height_mm"]
     )
+    table["rebound_dof"] = table["n"].astype(float) - 1.0  # the sd's own uncertainty
     table["hours"] = 0.0
     return DropObservations(
         "summary",
