@@ -34,6 +34,26 @@ def cache_dir() -> Path:
     return Path(os.environ.get("POTATODEM_CACHE", Path.home() / ".cache" / "potatodem"))
 
 
+def cached_json(folder: str, key: tuple, compute, dump=lambda v: v, load=lambda d: d):
+    """``compute()``, kept in the cache under ``folder/`` by the digest of ``key`` (a tuple
+    whose repr fixes the answer): stored as ``dump(value)`` in JSON (floats read back
+    exactly), read back through ``load``. A read-only cache computes every time."""
+    digest = hashlib.sha256(repr(key).encode()).hexdigest()[:24]
+    path = cache_dir() / folder / f"{digest}.json"
+    try:
+        return load(json.loads(path.read_text()))
+    except (OSError, ValueError, TypeError, KeyError):
+        pass
+    out = compute()
+    from potatodem.campaign import write_json_atomic
+
+    try:
+        write_json_atomic(path, dump(out))
+    except OSError:
+        pass
+    return out
+
+
 def encode_radii(radii_m: np.ndarray, faces: tuple[str, ...]) -> np.ndarray:
     """Round radii to the quantum with the parity that marks cut-face spheres."""
     steps = np.round(np.asarray(radii_m) / RADIUS_QUANTUM_M).astype(np.int64)
@@ -191,34 +211,22 @@ class ClumpReport:
 def report(name: str, clump: Clump, density_kg_m3: float = 1200.0) -> ClumpReport:
     """The clump's accuracy report, computed once per clump and density (``reports/`` in
     the clump cache: its face-coverage and face-count samples cost 0.3 s)."""
-    digest = hashlib.sha256(
-        repr(
-            (
-                "clump-report/2",
-                name,
-                clump.centres_m.tolist(),
-                clump.radii_m.tolist(),
-                clump.faces,
-                repr(clump.solid),
-                float(density_kg_m3),
-            )
-        ).encode()
-    ).hexdigest()[:24]
-    path = cache_dir() / "reports" / f"{digest}.json"
-    try:
-        data = json.loads(path.read_text())
-        data["inertia_errors"] = tuple(data["inertia_errors"])
-        return ClumpReport(**data)
-    except (OSError, ValueError, TypeError, KeyError):
-        pass
-    out = _report(name, clump, density_kg_m3)
-    from potatodem.campaign import write_json_atomic
+    key = (
+        "clump-report/2",
+        name,
+        clump.centres_m.tolist(),
+        clump.radii_m.tolist(),
+        clump.faces,
+        repr(clump.solid),
+        float(density_kg_m3),
+    )
 
-    try:
-        write_json_atomic(path, out.to_dict())
-    except OSError:  # a read-only cache: compute every time
-        pass
-    return out
+    def load(data: dict) -> ClumpReport:
+        return ClumpReport(**{**data, "inertia_errors": tuple(data["inertia_errors"])})
+
+    return cached_json(
+        "reports", key, lambda: _report(name, clump, density_kg_m3), ClumpReport.to_dict, load
+    )
 
 
 def _report(name: str, clump: Clump, density_kg_m3: float) -> ClumpReport:

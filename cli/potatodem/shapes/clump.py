@@ -88,42 +88,28 @@ class Clump:
         exactly, and computed once. The clump's accuracy against its solid is stated from
         :meth:`box_properties`.
         """
-        import hashlib
-        import json
+        from potatodem.shapes.build import cached_json
 
-        from potatodem.shapes.build import cache_dir
+        key = (
+            "mass-properties/3",
+            self.centres_m.tolist(),
+            self.radii_m.tolist(),
+            None if self.frame is None else np.asarray(self.frame).tolist(),
+            repr(self.solid),
+            float(density_kg_m3),
+            int(n),
+            int(seed),
+        )
 
-        digest = hashlib.sha256(
-            repr(
-                (
-                    "mass-properties/3",
-                    self.centres_m.tolist(),
-                    self.radii_m.tolist(),
-                    None if self.frame is None else np.asarray(self.frame).tolist(),
-                    repr(self.solid),
-                    float(density_kg_m3),
-                    int(n),
-                    int(seed),
-                )
-            ).encode()
-        ).hexdigest()[:24]
-        path = cache_dir() / "props" / f"{digest}.json"
-        try:
-            stored = json.loads(path.read_text())
+        def load(stored: dict) -> dict:
             return {
                 name: {k: np.asarray(v) if isinstance(v, list) else v for k, v in part.items()}
                 for name, part in stored.items()
             }
-        except (OSError, ValueError):
-            pass
-        out = self._mass_properties(density_kg_m3, n, seed)
-        from potatodem.campaign import write_json_atomic
 
-        try:
-            write_json_atomic(path, out)
-        except OSError:  # a read-only cache: compute every time
-            pass
-        return out
+        return cached_json(
+            "props", key, lambda: self._mass_properties(density_kg_m3, n, seed), load=load
+        )
 
     def _mass_properties(self, density_kg_m3: float, n: int, seed: int) -> dict:
         return {
