@@ -114,13 +114,16 @@ class Clump:
     def _mass_properties(self, density_kg_m3: float, n: int, seed: int) -> dict:
         return {
             "clump": self._union_properties(density_kg_m3, n, seed),
-            "solid": self.box_properties(density_kg_m3, n, seed)["solid"],
+            "solid": self.box_properties(density_kg_m3, n, seed, parts=("solid",))["solid"],
         }
 
-    def box_properties(self, density_kg_m3: float, n: int, seed: int) -> dict:
-        """Volume, centre of mass and inertia of the union and of the solid from the same
-        points thrown into the solid's ellipsoid box: the two share their sampling error,
-        so their ratio (the clump's accuracy) is sharper than either (not cached)."""
+    def box_properties(
+        self, density_kg_m3: float, n: int, seed: int, parts=("clump", "solid")
+    ) -> dict:
+        """Volume, centre of mass and inertia of the union and of the solid (``parts``)
+        from the same points thrown into the solid's ellipsoid box: the two share their
+        sampling error, so their ratio (the clump's accuracy) is sharper than either (not
+        cached)."""
         a = np.asarray(self.solid.semi_axes_m)
         lo = (self.centres_m - self.radii_m[:, None]).min(axis=0)
         hi = (self.centres_m + self.radii_m[:, None]).max(axis=0)
@@ -131,11 +134,13 @@ class Clump:
         rng = np.random.default_rng(seed)
         pts = rng.uniform(lo, hi, size=(n, 3))
         box = float(np.prod(hi - lo))
+        masks = {
+            "clump": lambda: self.union_contains(pts),
+            "solid": lambda: self.solid.contains(pts if self.frame is None else pts @ self.frame),
+        }
         out = {}
-        for name, mask in (
-            ("clump", self.union_contains(pts)),
-            ("solid", self.solid.contains(pts if self.frame is None else pts @ self.frame)),
-        ):
+        for name in parts:
+            mask = masks[name]()
             inside = pts[mask]
             volume = box * mask.mean()
             com = inside.mean(axis=0)
