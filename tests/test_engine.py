@@ -405,6 +405,36 @@ def test_a_missing_binary_says_how_to_install_liggghts(tmp_path, monkeypatch):
     assert not (tmp_path / "run").exists()
 
 
+FLAKY_HELP = """#!/bin/sh
+# the first answer is a stray MPI line with this process's id; the next is LIGGGHTS's own
+if [ -e {state} ]; then
+    echo "LIGGGHTS (Version LIGGGHTS-PUBLIC 3.8.0, compiled by a test)"
+else
+    touch {state}
+    echo "[host:$$] shmem: mmap: an error occurred"
+fi
+"""
+
+
+def test_the_version_every_run_hash_holds_is_asked_again_and_never_a_stray_line(
+    tmp_path, monkeypatch
+):
+    fake = tmp_path / "liggghts-flaky"
+    fake.write_text(FLAKY_HELP.format(state=tmp_path / "answered-once"))
+    fake.chmod(0o755)
+    monkeypatch.setenv("POTATODEM_LIGGGHTS", str(fake))
+    engine.version.cache_clear()
+    try:
+        assert engine.version() == "LIGGGHTS-PUBLIC 3.8.0"
+        (tmp_path / "answered-once").unlink()
+        fake.write_text('#!/bin/sh\necho "[host:$$] shmem: mmap: an error occurred"\n')
+        engine.version.cache_clear()
+        with pytest.raises(EngineError, match="did not say its version.*shmem"):
+            engine.version()
+    finally:
+        engine.version.cache_clear()
+
+
 @pytest.mark.liggghts
 def test_a_tiny_deck_runs_and_keeps_its_deck_inputs_log_and_outputs(tmp_path):
     run_dir = tmp_path / "run"

@@ -16,6 +16,7 @@ import re
 import shutil
 import signal
 import subprocess
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -174,17 +175,34 @@ def executable() -> str:
 
 @functools.lru_cache(maxsize=1)
 def version() -> str:
-    """LIGGGHTS's own version line, e.g. ``LIGGGHTS-PUBLIC 3.8.0``."""
-    out = subprocess.run(
-        [executable(), "-h"],
-        env=child_environment(),
-        capture_output=True,
-        text=True,
-        stdin=subprocess.DEVNULL,
-        timeout=30,
-    ).stdout
-    match = re.search(r"Version ([^,\)]+)", out)
-    return match.group(1).strip() if match else out.splitlines()[0] if out else "unknown"
+    """LIGGGHTS's own version line, e.g. ``LIGGGHTS-PUBLIC 3.8.0``.
+
+    Every run's hash contains it, so an answer without a version is never hashed: the
+    question is asked again (a process starved of CPU or MPI can come back with nothing)
+    and, failing three times, the error says what LIGGGHTS printed.
+    """
+    out = err = ""
+    for _ in range(3):
+        with tempfile.TemporaryDirectory(prefix="potatodem-version-") as scratch:
+            try:
+                done = subprocess.run(
+                    [executable(), "-log", "none", "-h"],
+                    env=child_environment(),
+                    capture_output=True,
+                    text=True,
+                    stdin=subprocess.DEVNULL,
+                    timeout=60,
+                    cwd=scratch,
+                )
+            except subprocess.TimeoutExpired:
+                out, err = "", "no answer within 60 s"
+                continue
+        out, err = done.stdout, done.stderr
+        match = re.search(r"\(Version ([^,\)]+)", out)
+        if match:
+            return match.group(1).strip()
+    said = (out.strip() or err.strip() or "nothing").splitlines()[0]
+    raise EngineError(f"{executable()} -h did not say its version (it printed: {said})")
 
 
 def run(
