@@ -16,7 +16,7 @@ RUNS    ?=
 EXECUTOR ?=
 SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: setup liggghts browser demo test smoke lint format clean benchmark measure shapes \
+.PHONY: setup liggghts browser slurm-packages slurm slurm-stop demo test smoke lint format clean benchmark measure shapes \
 	calibrate-restitution calibrate-guide calibrate-friction calibrate-repose calibrate-all \
 	report validate-hopper diagnose benchmark-concealed
 
@@ -43,6 +43,32 @@ browser:
 	  $(SUDO) apt-get install -y --no-install-recommends chromium \
 	    || { $(SUDO) apt-get update && $(SUDO) apt-get install -y --no-install-recommends chromium; }; \
 	fi
+
+# SLURM and munge from Debian's packages, only when one of their programs is missing (the
+# tests run --cluster slurm on a single-node SLURM, tests/slurm_node.py).
+SLURM_PROGRAMS := munged mungekey slurmctld slurmd sbatch squeue scancel sinfo
+slurm-packages:
+	@missing=; for p in $(SLURM_PROGRAMS); do \
+	  PATH="$$PATH:/usr/sbin:/sbin" command -v $$p >/dev/null 2>&1 || missing="$$missing $$p"; \
+	done; \
+	if [ -z "$$missing" ]; then \
+	  echo "slurm: $$(PATH="$$PATH:/usr/sbin" command -v slurmctld)"; \
+	else \
+	  echo "installing SLURM and munge (Debian packages slurm-wlm, munge)"; \
+	  export DEBIAN_FRONTEND=noninteractive; \
+	  $(SUDO) apt-get install -y --no-install-recommends slurm-wlm munge \
+	    || { $(SUDO) apt-get update && $(SUDO) apt-get install -y --no-install-recommends slurm-wlm munge; }; \
+	fi
+
+# A single-node SLURM on this machine to try --cluster slurm (daemons in $(SLURM_DIR), on free
+# ports): it prints the SLURM_CONF to export; `make slurm-stop` stops exactly its daemons.
+SLURM_DIR ?= $(OUT)/slurm
+slurm: setup slurm-packages
+	@mkdir -p $(SLURM_DIR) && chmod 700 $(SLURM_DIR)
+	$(BIN)/python tests/slurm_node.py start $(SLURM_DIR)
+
+slurm-stop:
+	$(BIN)/python tests/slurm_node.py stop $(SLURM_DIR)
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -108,9 +134,10 @@ report: setup
 	$(POTATODEM) report $(RESULTS)
 
 # The suite on every core (pytest-xdist), a test file per worker: a file's tests share its
-# LIGGGHTS runs. TEST_WORKERS=0 runs it in one process.
+# LIGGGHTS runs (tests/test_slurm.py its single-node SLURM). TEST_WORKERS=0 runs it in one
+# process.
 TEST_WORKERS ?= auto
-test: setup browser
+test: setup browser slurm-packages
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 # Only the tests that run the real LIGGGHTS binary on small decks, with the full deck-size

@@ -15,6 +15,7 @@ from potatodem.errors import PotatodemError
 from potatodem.executor import (
     CLUSTERS,
     DEFAULT_BATCH,
+    DEFAULT_START_TIMEOUT_S,
     LOCAL_DASK_MIN_RUNS,
     ExecutorConfig,
     ExecutorError,
@@ -107,6 +108,15 @@ _CAMPAIGN_OPTIONS = [
         "(job script prologue, interface, extra directives).",
     ),
     click.option(
+        "--start-timeout",
+        type=click.FloatRange(min=0, min_open=True),
+        default=None,
+        metavar="SECONDS",
+        help="Seconds the batch jobs (slurm, pbs) may take to start their first Dask worker, "
+        "and to get one back once every worker's job has ended; then the command ends "
+        f"(finished runs are kept) [default: {DEFAULT_START_TIMEOUT_S:g}].",
+    ),
+    click.option(
         "--batch",
         type=click.IntRange(1, 10_000),
         default=DEFAULT_BATCH,
@@ -136,6 +146,7 @@ def _campaign_options(f):
         memory,
         account,
         cluster_config,
+        start_timeout,
         workers,
         batch,
         quiet,
@@ -152,6 +163,7 @@ def _campaign_options(f):
                 memory=memory,
                 account=account,
                 cluster_config=cluster_config,
+                start_timeout=start_timeout,
                 progress=not quiet,
                 batch=batch,
             )

@@ -9,7 +9,9 @@ then sends every batch of runs to the executor in force, which picks a backend:
   process (a run is a subprocess, so threads scale as well as processes do);
 - ``dask``: a ``dask.distributed`` client, on a local cluster of worker processes
   (``LocalCluster``), an existing scheduler (``--scheduler ADDRESS``) or a SLURM/PBS
-  cluster through dask-jobqueue (``--cluster slurm|pbs``).
+  cluster through dask-jobqueue (``--cluster slurm|pbs``), whose jobs are watched: a job the
+  batch system refuses, workers that do not start within ``--start-timeout`` or jobs that
+  all end before the campaign stop the command with one line (:class:`JobWatch`).
 
 With the default ``--cluster auto`` a local Dask cluster is started only for a batch of at
 least :data:`LOCAL_DASK_MIN_RUNS` runs to compute, since its start-up (about 1.5 s on two
@@ -21,8 +23,13 @@ thread running it keeps its LIGGGHTS process for up to ``batch`` runs
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import os
+import re
+import subprocess
+import sys
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from contextlib import contextmanager
@@ -40,6 +47,11 @@ LOCAL_DASK_MIN_RUNS = 16
 DEFAULT_JOB_CORES = 1
 DEFAULT_JOB_MEMORY = "2GiB"
 SCHEDULER_TIMEOUT_S = 30
+# Seconds a batch cluster may take to start its first Dask worker (the job waits in the
+# queue, then starts Python), and to get one back once every worker's job has ended.
+DEFAULT_START_TIMEOUT_S = 300.0
+# How often a campaign on a batch cluster looks at its jobs while no run finishes.
+WATCH_S = 0.5
 # Runs one LIGGGHTS process serves at most, one after the other (``--batch``): a process
 # starts in 0.1-0.5 s, a quick drop loops for about 0.2 s (see benchmarks/overhead.py).
 DEFAULT_BATCH = 16
@@ -47,6 +59,10 @@ DEFAULT_BATCH = 16
 
 class ExecutorError(PotatodemError):
     """The executor could not be started (no scheduler at the address, a bad cluster set-up)."""
+
+
+class JobsFailed(ExecutorError):
+    """The batch system refused the workers' jobs, or their workers never started or are gone."""
 
 
 class TaskLost(PotatodemError):
@@ -73,6 +89,8 @@ class ExecutorConfig:
     ``queue``/``walltime``/``cores``/``memory``/``account``: the batch job of one worker
     group (``cores`` single-threaded workers per job); unset ones come from
     ``cluster_config`` (a YAML file in Dask's ``jobqueue:`` format) or Dask's own config.
+    ``start_timeout``: seconds a batch cluster may take to start its first worker (and
+    to get one back when every worker's job has ended) [default: 300].
     ``progress``: show a progress bar (or, when stderr is no terminal, counted lines).
     ``batch``: runs that share one LIGGGHTS process at most (1: a process per run).
     """
@@ -86,12 +104,15 @@ class ExecutorConfig:
     memory: str | None = None
     account: str | None = None
     cluster_config: Path | None = None
+    start_timeout: float | None = None
     progress: bool = False
     batch: int = DEFAULT_BATCH
 
     def __post_init__(self):
         if int(self.batch) < 1:
             raise ExecutorError(f"--batch must be at least 1 (got {self.batch})")
+        if self.start_timeout is not None and not self.start_timeout > 0:
+            raise ExecutorError(f"--start-timeout must be positive (got {self.start_timeout})")
         if self.cluster not in CLUSTERS:
             raise ExecutorError(
                 f"unknown cluster '{self.cluster}' (choose from {', '.join(CLUSTERS)})"
@@ -101,7 +122,15 @@ class ExecutorConfig:
         if self.cluster not in JOBQUEUE:
             job = [
                 name
-                for name in ("queue", "walltime", "cores", "memory", "account", "cluster_config")
+                for name in (
+                    "queue",
+                    "walltime",
+                    "cores",
+                    "memory",
+                    "account",
+                    "cluster_config",
+                    "start_timeout",
+                )
                 if getattr(self, name) is not None
             ]
             if job:
@@ -132,6 +161,7 @@ class Executor:
         self._pool: ThreadPoolExecutor | None = None
         self._client = None
         self._cluster = None
+        self._watch: JobWatch | None = None
 
     # ------------------------------------------------------------------ choice
     def backend_for(self, n_tasks: int) -> str:
@@ -200,7 +230,7 @@ class Executor:
         futures = [client.submit(fn, *args, pure=False) for args in tasks]
         index = {f.key: i for i, f in enumerate(futures)}
         try:
-            for future in dask_as_completed(futures):
+            for future in self._finishing(futures, dask_as_completed):
                 try:
                     value = future.result()
                 except (KilledWorker, FutureCancelledError) as exc:
@@ -211,6 +241,26 @@ class Executor:
                 yield index[future.key], value
         finally:
             client.cancel([f for f in futures if not f.done()])
+
+    def _finishing(self, futures, as_completed):
+        """The futures as they finish; on a batch cluster its jobs are watched meanwhile (see
+        :class:`JobWatch`), every :data:`WATCH_S` seconds in which none finishes."""
+        if self._watch is None:
+            yield from as_completed(futures)
+            return
+        import asyncio
+
+        from distributed import wait
+
+        remaining = set(futures)
+        while remaining:
+            try:
+                done, _ = wait(list(remaining), timeout=WATCH_S, return_when="FIRST_COMPLETED")
+            except (TimeoutError, asyncio.TimeoutError):
+                self._watch.check(self._client)
+                continue
+            remaining -= done
+            yield from done
 
     def client(self):
         """The Dask client, connecting or starting a cluster on first use."""
@@ -236,6 +286,9 @@ class Executor:
         elif cfg.cluster in JOBQUEUE:
             self._cluster = jobqueue_cluster(cfg)
             self._cluster.scale(n=cfg.n_workers)
+            self._watch = JobWatch(self._cluster, cfg)
+            if cfg.progress:
+                print(self._watch.started_line(), file=sys.stderr, flush=True)
             return Client(self._cluster)  # no worker yet: each prepares in its first task
         else:
             self._cluster = LocalCluster(
@@ -263,8 +316,9 @@ class Executor:
             self._client.close()
             self._client = None
         if self._cluster is not None:
-            self._cluster.close()
+            self._cluster.close()  # cancels the jobs still queued or running
             self._cluster = None
+        self._watch = None
 
 
 def prepare_worker() -> str:
@@ -309,10 +363,178 @@ def jobqueue_cluster(cfg: ExecutorConfig):
         if getattr(cfg, name) is not None:
             options[name] = getattr(cfg, name)
     cls = dask_jobqueue.SLURMCluster if cfg.cluster == "slurm" else dask_jobqueue.PBSCluster
+    refusals: list[str] = []
     try:
-        return cls(**options)
+        cluster = cls(job_cls=_refusable(cls.job_cls, refusals), **options)
     except (ValueError, TypeError) as exc:
         raise ExecutorError(f"cannot set up the {cfg.cluster} cluster: {exc}") from None
+    cluster.potatodem_refusals = refusals
+    return cluster
+
+
+def _refusable(job_cls, refusals: list[str]):
+    """``job_cls`` whose refused submission (sbatch/qsub failed) lands in ``refusals``
+    instead of a traceback in Dask's event loop: :class:`JobWatch` reports it."""
+    from distributed.core import Status
+
+    class RefusableJob(job_cls):
+        async def start(self):
+            try:
+                await super().start()
+            except RuntimeError as exc:  # what dask-jobqueue raises for a failed sbatch/qsub
+                refusals.append(str(exc))
+                # counted as started (no job id: nothing to cancel), so that the cluster
+                # does not submit it again and again; the campaign ends on the refusal
+                self.status = Status.running
+
+    RefusableJob.__name__ = RefusableJob.__qualname__ = f"Refusable{job_cls.__name__}"
+    return RefusableJob
+
+
+# The option to change for a batch system's refusal, by the words of its reason (the first
+# that matches: SLURM's memory refusal also says "node configuration", its account one
+# "partition", PBS's wall time one "exceeds queue resource limits").
+REFUSAL_OPTIONS = (
+    (r"memory|\bmem\b", "--memory"),
+    (r"account|allocation|project", "--account"),
+    (r"time limit|wall ?time", "--walltime"),
+    (r"partition|queue", "--queue"),
+    (r"processor|cpu|core|node configuration", "--cores"),
+)
+
+
+def scheduler_reason(error: str) -> str:
+    """The batch system's own words from dask-jobqueue's error of a failed submission
+    (its stderr, else its stdout, else the whole error), on one line."""
+    for stream in ("stderr", "stdout"):
+        match = re.search(rf"^{stream}:\n(.*?)(?:^stderr:\n|\Z)", error, re.S | re.M)
+        if match and match.group(1).strip():
+            lines = match.group(1).splitlines()
+            return "; ".join(line.strip() for line in lines if line.strip())
+    return "; ".join(line.strip() for line in error.splitlines() if line.strip())
+
+
+def refusal_message(cfg: ExecutorConfig, error: str) -> str:
+    reason = scheduler_reason(error)
+    option = next((opt for pat, opt in REFUSAL_OPTIONS if re.search(pat, reason, re.I)), None)
+    if option is None:
+        change = "--queue, --walltime, --cores, --memory, --account or --cluster-config"
+        hint = f"see {change}"
+    else:
+        value = getattr(cfg, option[2:])
+        hint = f"change {option}" + (f", now {value}" if value is not None else "")
+    return f"{cfg.cluster.upper()} refused the batch job of the Dask workers: {reason} ({hint})"
+
+
+# SLURM job states after which the job will not start a worker again
+SLURM_ENDED = {
+    "BOOT_FAIL",
+    "CANCELLED",
+    "COMPLETED",
+    "DEADLINE",
+    "FAILED",
+    "NODE_FAIL",
+    "OUT_OF_MEMORY",
+    "PREEMPTED",
+    "REVOKED",
+    "SPECIAL_EXIT",
+    "TIMEOUT",
+}
+
+
+def queue_states(cluster: str, job_ids: Sequence[str]) -> dict[str, str] | None:
+    """``{job id: "STATE (reason)"}`` of the jobs not ended, as the batch system lists them;
+    None when it cannot say (PBS, or its command failed)."""
+    if cluster != "slurm" or not job_ids:
+        return None
+    try:
+        proc = subprocess.run(
+            ["squeue", "-h", "-t", "all", "-o", "%i %T %r", f"--jobs={','.join(job_ids)}"],
+            capture_output=True,
+            text=True,
+            timeout=SCHEDULER_TIMEOUT_S,
+            stdin=subprocess.DEVNULL,
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    if proc.returncode != 0:
+        # every job purged from the controller's memory: long over
+        return {} if "invalid job id" in proc.stderr.lower() else None
+    states = {}
+    for line in proc.stdout.splitlines():
+        job, state, reason = (line.split(None, 2) + ["", ""])[:3]
+        if state and state not in SLURM_ENDED:
+            states[job] = f"{state} ({reason})" if reason and reason != "None" else state
+    return states
+
+
+class JobWatch:
+    """The batch jobs of a cluster while a campaign waits on them.
+
+    :meth:`check` ends the command (a :class:`JobsFailed`, one line) when the batch system
+    refused a job, when the jobs all ended (cancelled, out of wall time, node lost) with no
+    worker left, or when no worker connected for ``start_timeout`` seconds (since the jobs
+    were submitted, or since the last worker left). Finished runs stay in the run store.
+    """
+
+    def __init__(self, cluster, cfg: ExecutorConfig):
+        self.cluster = cluster
+        self.cfg = cfg
+        self.timeout = cfg.start_timeout or DEFAULT_START_TIMEOUT_S
+        self.since = time.monotonic()
+        self.seen = False  # a worker connected once
+
+    def started_line(self) -> str:
+        cfg, kind = self.cfg, self.cfg.cluster.upper()
+        look = "squeue" if cfg.cluster == "slurm" else "qstat"
+        try:
+            link = self.cluster.dashboard_link
+        except (KeyError, AttributeError):
+            link = None
+        if importlib.util.find_spec("bokeh") is None:  # Dask serves no dashboard without it
+            board = "no Dask dashboard (pip install bokeh for one)"
+        else:
+            board = f"Dask dashboard {link}" if link else "no Dask dashboard"
+        return (
+            f"{kind} cluster: {cfg.n_workers} Dask workers asked for in batch jobs (see them "
+            f"with {look}); {board}; waiting up to {self.timeout:g} s for the first to start"
+        )
+
+    def job_ids(self) -> list[str]:
+        try:
+            jobs = list(self.cluster.workers.values())
+        except RuntimeError:  # changed while read (the cluster's own thread)
+            return []
+        return [str(job.job_id) for job in jobs if getattr(job, "job_id", None)]
+
+    def check(self, client) -> None:
+        refusals = getattr(self.cluster, "potatodem_refusals", [])
+        if refusals:
+            raise JobsFailed(refusal_message(self.cfg, refusals[0]))
+        if client.nthreads():
+            self.seen, self.since = True, time.monotonic()
+            return
+        ids = self.job_ids()
+        states = queue_states(self.cfg.cluster, ids)
+        kept = "the finished runs are kept: run the command again for the rest"
+        if ids and states == {}:
+            if self.seen:
+                raise JobsFailed(
+                    "every batch job of the Dask workers ended (cancelled, out of wall time "
+                    f"or its node lost) before the campaign did; {kept}"
+                )
+            raise JobsFailed(
+                f"the batch jobs {', '.join(ids)} ended without starting a Dask worker "
+                "(see their output: in the log-directory of --cluster-config, else in "
+                "slurm-<job id>.out)"
+            )
+        waited = time.monotonic() - self.since
+        if waited > self.timeout:
+            jobs = "; ".join(f"job {job} {state}" for job, state in (states or {}).items())
+            raise JobsFailed(
+                f"no Dask worker {'came back' if self.seen else 'started'} within "
+                f"{self.timeout:g} s (--start-timeout){': ' + jobs if jobs else ''}; {kept}"
+            )
 
 
 def _read_cluster_config(path: Path) -> dict:
