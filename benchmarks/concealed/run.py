@@ -15,11 +15,18 @@ hopper run costs about a minute, a smoke one about ten seconds.
     python benchmarks/concealed/run.py --seeds 0 1 2 --preset quick
     python benchmarks/concealed/run.py --cases drop-frame-rate drop-null --seeds 0 --preset smoke
     python benchmarks/concealed/run.py --cases hopper-null hopper-phase-lag --seeds 0 1 2
+
+``--generator foreign`` scores the drop cases of ``benchmarks/foreign/drop.py`` instead:
+recordings made another way than the tool makes its own (its own piece, deck, landing and
+camera), the test of a diagnosis on data it did not make.
+
+    python benchmarks/concealed/run.py --generator foreign --seeds 0 1 2 --preset quick
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import sys
 import time
@@ -40,6 +47,18 @@ from potatodem.diagnosis import (  # noqa: E402
 from potatodem.diagnosis.diagnose import diagnose_dataset  # noqa: E402
 from potatodem.errors import PotatodemError  # noqa: E402
 from potatodem.presets import get_preset  # noqa: E402
+
+
+def foreign_generator():
+    """``benchmarks/foreign/drop.py``, loaded by its path."""
+    name = "foreign_drop"
+    if name not in sys.modules:
+        path = ROOT / "benchmarks" / "foreign" / "drop.py"
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
 
 
 def score(answer: dict, result: dict) -> dict:
@@ -86,7 +105,8 @@ def score(answer: dict, result: dict) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--cases", nargs="*", default=list(synth.CASES))
+    ap.add_argument("--generator", choices=("own", "foreign"), default="own")
+    ap.add_argument("--cases", nargs="*", default=None, help="default: every case")
     ap.add_argument("--seeds", nargs="*", type=int, default=[0, 1, 2])
     ap.add_argument("--preset", default="quick")
     ap.add_argument("--bulk-preset", default="smoke", help="fidelity of the hopper cases")
@@ -95,6 +115,9 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=Path, default=ROOT / "potatodem-results" / "runs")
     ap.add_argument("--out", type=Path, default=ROOT / "potatodem-results" / "concealed")
     args = ap.parse_args(argv)
+    foreign = foreign_generator() if args.generator == "foreign" else None
+    cases = foreign.CASES if foreign else synth.CASES
+    args.cases = list(cases) if args.cases is None else args.cases
 
     store = RunStore(args.runs)
     base = load_dataset("dutch15")
@@ -117,12 +140,15 @@ def main(argv=None) -> int:
     rows = []
     started = time.perf_counter()
     for case_id in args.cases:
-        case = synth.get_case(case_id)
+        case = cases[case_id] if foreign else synth.get_case(case_id)
         for seed in args.seeds:
             folder = args.out / args.preset / f"{case_id}-{seed}"
             t0 = time.perf_counter()
             try:
-                dataset_dir, answer = synth.generate(case, rig(case.test), folder, seed)
+                if foreign:
+                    dataset_dir, answer = foreign.generate(case, seed, folder, lambda line: None)
+                else:
+                    dataset_dir, answer = synth.generate(case, rig(case.test), folder, seed)
             except PotatodemError as exc:
                 rows.append({"case": case_id, "seed": seed, "refused": str(exc)})
                 print(f"{case_id} seed {seed}: refused: {exc}", flush=True)
@@ -158,15 +184,17 @@ def main(argv=None) -> int:
         args.out / args.preset / "score.json", {"rows": rows, "wall_s": total, "complete": True}
     )
     print()
-    print(table(rows, f"{args.preset} (hopper: {args.bulk_preset})", total))
+    name = f"{args.preset} ({args.generator} generator; hopper: {args.bulk_preset})"
+    print(table(rows, name, total, {c: cases[c].effect is None for c in args.cases}))
     return 0
 
 
-def table(rows, preset: str, total_s: float) -> str:
+def table(rows, preset: str, total_s: float, null: dict[str, bool] | None = None) -> str:
+    """The score table; ``null`` says which cases hide nothing (default: the own cases')."""
     lines = [
         f"concealed-effect benchmark, preset {preset}: {len(rows)} case-seeds, "
         f"{total_s / 60:.1f} min wall",
-        f"{'case':26} {'seeds':>5} {'first':>6} {'accepted':>9} {'recovered':>9} "
+        f"{'case':34} {'seeds':>5} {'first':>6} {'accepted':>9} {'recovered':>9} "
         f"{'held-out':>9} {'false acc.':>10} {'cost s':>7}",
     ]
     by_case: dict[str, list] = {}
@@ -177,12 +205,12 @@ def table(rows, preset: str, total_s: float) -> str:
         done = [r for r in rs if "refused" not in r]
         refused = len(rs) - len(done)
         cost = sum(r["synth_s"] + r["diagnose_s"] for r in done) / max(1, len(done))
-        if synth.get_case(case_id).effect is None:
+        if null[case_id] if null else synth.get_case(case_id).effect is None:
             fa = sum(r["false_acceptance"] for r in done)
             null_false += fa
             null_n += len(done)
             lines.append(
-                f"{case_id:26} {len(done):>5} {'':>6} {'':>9} {'':>9} {'':>9} "
+                f"{case_id:34} {len(done):>5} {'':>6} {'':>9} {'':>9} {'':>9} "
                 f"{fa:>4}/{len(done):<5} {cost:>7.0f}"
                 + (f"  ({refused} refused)" if refused else "")
             )
@@ -195,7 +223,7 @@ def table(rows, preset: str, total_s: float) -> str:
         concealed_n += len(done)
         mean_held = sum(held) / len(held) if held else float("nan")
         lines.append(
-            f"{case_id:26} {len(done):>5} {first:>3}/{len(done):<2} {acc:>5}/{len(done):<3} "
+            f"{case_id:34} {len(done):>5} {first:>3}/{len(done):<2} {acc:>5}/{len(done):<3} "
             f"{rec:>5}/{len(done):<3} {mean_held:>+8.0%} {'':>10} {cost:>7.0f}"
             + (f"  ({refused} refused)" if refused else "")
         )

@@ -132,6 +132,23 @@ def statement(selection: dict, problem: drop_diag.Problem) -> str:
                 "The smallest departures these recordings would have detected (BIC gain "
                 f"{drop_diag.GATE_BIC:g}): " + ", ".join(det) + "."
             )
+    form = problem.model_form
+    if form is not None:
+        sd = form.sd()
+        rebound_mm = max(v * h * 1000 for v, h in zip(sd["rebound"], form.heights, strict=True))
+        lines.append(
+            f"Model form: {len(form.deviations)} variants of the specimen the recordings do "
+            f"not pin down ({', '.join(form.deviations)}) move the modelled rebound by up to "
+            f"{rebound_mm:.1f} mm (sd); that spread is the model's discrepancy in every fit."
+        )
+        hidden = [c for c in selection["candidates"] if c.get("distinguishable") is False]
+        for c in hidden:
+            lines.append(
+                f"{c['id']} is not distinguishable from the specimen model (its BIC gain "
+                f"{c['delta_bic_form_exact']:.1f} with the model's form taken as exact, "
+                f"{c['delta_bic']:.1f} with its discrepancy): "
+                f"{drop_diag.SEPARATED_BY.get(c['id'], 'another measurement')} would tell."
+            )
     for note in getattr(problem, "notes", ()):
         lines.append(note)
     for c, why in selection["not_testable"].items():
@@ -417,12 +434,27 @@ def diagnose_dataset(
         if heights.size >= 3:
             grids[drop_model.STIFFNESS.id] = rig.grid(drop_model.STIFFNESS, heights, obs.camera)
         problem = drop_diag.Problem(obs, grids, rng, bootstrap)
+        # what the recordings leave open of the specimen, at the baseline's restitution:
+        # its spread is the model's discrepancy in every fit, bootstrap and gate below
+        theta = float(problem.fit(()).x[0])
+        form_started = time.perf_counter()
+        problem.model_form = rig.model_form(theta, heights, obs.camera)
+        form_s = time.perf_counter() - form_started
+        report(
+            f"model form: {len(problem.model_form.deviations)} specimen variants, "
+            f"{len(problem.model_form.runs)} runs, {form_s:.1f} s"
+        )
         selection = drop_diag.select(problem, report)
         fitted["drop"] = (problem, selection)
         confirmation = confirm(problem, rig, selection, report)
         plot = residual_plot(problem, selection, out_dir / "residuals.png")
+        model_form = {**problem.model_form.describe(), "wall_s": form_s}
         per_test["drop"] = _test_result(
-            problem, selection, confirmation, plot, {"specimen": rig.describe()}
+            problem,
+            selection,
+            confirmation,
+            plot,
+            {"specimen": rig.describe(), "model_form": model_form},
         )
     if "guide" in wanted:
         problem, rig = guide_diag.guide_problem(

@@ -138,6 +138,9 @@ class Problem:
     rng: np.random.Generator
     bootstrap: int = 499
     _cache: dict = field(default_factory=dict)
+    # the model-form ensemble (drop_model.ModelForm) whose spread is the model's
+    # discrepancy in the likelihood and the bootstrap; None: the model's form is exact
+    model_form: object = None
 
     test = "drop"
     base_model = drop_model.BASE
@@ -258,6 +261,57 @@ class Problem:
             self._cache["whitener"] = w
         return self._cache["whitener"]
 
+    def _discrepancy_cells(self, rows=None) -> tuple[np.ndarray, np.ndarray]:
+        """The model-form covariance of the trials' values (trial-major: trial i, component
+        c at ``i * components + c``), in the recordings' units, and its square root factor
+        (cells, rank) for drawing it."""
+        form = self.model_form
+        comps = tuple(self.obs.components)
+        cov = form.covariance(comps)
+        cell = form.cell(self.column("height_m", rows))
+        n_h = len(form.heights)
+        index = (np.arange(len(comps))[None, :] * n_h + cell[:, None]).ravel()
+        return cov[np.ix_(index, index)], index
+
+    def _discrepancy_whitener(self, rows=None) -> np.ndarray | None:
+        """Inverse Cholesky factor of the standardised residuals' covariance with the
+        model's discrepancy: the recording noise (unit variance, correlated across a
+        trial's components as :meth:`_whitener` says) plus the model-form covariance,
+        shared by the drops from one height, over each value's noise sd."""
+        if self.model_form is None:
+            return None
+        key = ("discrepancy-whitener", None if rows is None else np.asarray(rows).tobytes())
+        if key not in self._cache:
+            comps = self.obs.components
+            cov, _ = self._discrepancy_cells(rows)
+            n_rows = len(self.column("height_m", rows))
+            sig = []
+            for c in comps:
+                s = self.sigma(c)
+                if np.isscalar(s):
+                    s = np.full(n_rows, float(s))
+                elif rows is not None:
+                    s = np.asarray(s)[rows]
+                sig.append(np.asarray(s, float))
+            sig = np.stack(sig, axis=-1).ravel()
+            corr = getattr(self.obs, "correlation", None)
+            block = np.eye(len(comps)) if corr is None else np.asarray(corr, float)
+            n = len(sig) // len(comps)
+            k = np.kron(np.eye(n), block) + cov / np.outer(sig, sig)
+            self._cache[key] = np.linalg.inv(np.linalg.cholesky(k))
+        return self._cache[key]
+
+    def _discrepancy_draws(self, count: int) -> np.ndarray:
+        """``count`` draws of the model's discrepancy at every trial's values (count,
+        trials, components), from the model-form covariance."""
+        cov, _ = self._discrepancy_cells()
+        vals, vecs = np.linalg.eigh(cov)
+        keep = vals > vals.max() * 1e-12 if vals.size and vals.max() > 0 else vals > np.inf
+        factor = vecs[:, keep] * np.sqrt(vals[keep])
+        draws = self.rng.standard_normal((count, factor.shape[1])) @ factor.T
+        n = len(self.column("height_m"))
+        return draws.reshape(count, n, len(self.obs.components))
+
     def dof(self, c: str) -> np.ndarray | None:
         """Degrees of freedom of each summary row's sd of component ``c`` (its replicates
         less one), or None where the noise counts as known (trial-level recordings: the
@@ -295,8 +349,11 @@ class Problem:
         and the predictions; for many parameter vectors ``x`` (..., k) and data (..., trials)
         the residuals have shape (..., values)."""
         z, pred = self._standardised(effects, x, data, rows)
-        w = self._whitener()
         stacked = np.stack([z[c] for c in self.obs.components], axis=-1)
+        full = self._discrepancy_whitener(rows)
+        if full is not None:  # trial after trial, whitened against noise and discrepancy
+            return stacked.reshape(*stacked.shape[:-2], -1) @ full.T, pred
+        w = self._whitener()
         if w is not None:
             stacked = stacked @ w.T
         stacked = np.swapaxes(stacked, -1, -2)
@@ -472,7 +529,11 @@ class Problem:
         :meth:`simulate`, one after the other."""
         comps = self.obs.components
         n = len(fit.pred[comps[0]])
-        return self._replicates(fit, self.rng.standard_normal((count, n, len(comps))))
+        out = self._replicates(fit, self.rng.standard_normal((count, n, len(comps))))
+        if self.model_form is not None:  # each replicate's own specimen model
+            delta = self._discrepancy_draws(count)
+            out = {c: v + delta[..., i] for i, (c, v) in enumerate(out.items())}
+        return out
 
     def _replicates(self, fit: Fit, noise: np.ndarray) -> dict:
         """The fitted model's predictions plus standard normal ``noise`` (..., trials,
@@ -598,7 +659,9 @@ class Problem:
         # at first): the search moves the one parameter a little at a time.
         near = self.fit(effects, fixed={name: best}, start=fit.x)
         ref = near.chi2
-        done: dict[float, float] = {}  # the search asks for its ends again
+        # the search asks for its ends again; at the best value the reference fit itself
+        # (a refit from another point's optimum may land in a worse local optimum)
+        done: dict[float, float] = {float(best): -CHI2_95}
 
         def excess(v):
             nonlocal near
@@ -975,6 +1038,8 @@ def select(problem: Problem, report=lambda line: None) -> dict:
     for r in candidates:
         r["accepted"] = r["id"] in accepted
         r.pop("_fit", None)
+    if problem.model_form is not None:
+        _mark_indistinguishable(problem, candidates)
     final = current
     final_views = problem.locate(final) if accepted else located
     not_testable = {c: why for c, why in applicable.items() if why}
@@ -995,3 +1060,41 @@ def select(problem: Problem, report=lambda line: None) -> dict:
         "not_testable": not_testable,
         "smallest_detectable": detectable,
     }
+
+
+# the measurement that would tell each candidate from the specimen model's own form
+SEPARATED_BY = {
+    "height-datum": "the release gap measured at each height (a feeler gauge or a photograph "
+    "of the piece in the hand)",
+    "camera-scale": "a ruler filmed in the plane of the drop",
+    "frame-rate": "a clock or a light blinking at a known rate filmed with the drops",
+    "session-drift": "a reference drop repeated at the start and the end of the session",
+    "speed-dependent-restitution": "drops from more heights, the lowest below 100 mm",
+}
+
+
+def _mark_indistinguishable(problem: Problem, candidates: list[dict]) -> None:
+    """A candidate the gate refuses on its BIC with the model's discrepancy, that the same
+    fit without it (the model's form taken as exact) would have let through the BIC step,
+    is not distinguishable from the specimen model: said so, with what would separate
+    them."""
+    form = problem.model_form
+    problem.model_form = None
+    try:
+        exact = problem.fit(())
+        for r in candidates:
+            r["distinguishable"] = True
+            if r["accepted"] or "bic" not in r["failed"]:
+                continue
+            f = problem.fit((*exact.effects, r["id"]))
+            r["delta_bic_form_exact"] = exact.bic - f.bic
+            if r["delta_bic_form_exact"] >= GATE_BIC:
+                r["distinguishable"] = False
+                r["reason"] += (
+                    f"; not distinguishable from the specimen model: with the model's form "
+                    f"taken as exact its BIC would fall by {r['delta_bic_form_exact']:.1f}, "
+                    "inside what the specimen's unrecorded details move; "
+                    f"{SEPARATED_BY.get(r['id'], 'another measurement')} would separate them"
+                )
+    finally:
+        problem.model_form = form

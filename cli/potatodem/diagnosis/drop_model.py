@@ -203,6 +203,7 @@ class DropRig:
             "size": size,
             "mass_source": "the median weighed mass of the drop trials (tests.drop.trials)",
         }
+        self._trial = trial
         primary = specimen_as_recorded(dataset, "drop", preset, **trial)
         if faces and primary.face not in faces:
             primary = specimen_as_recorded(dataset, "drop", preset, face=faces[0], **trial)
@@ -316,6 +317,169 @@ class DropRig:
         if len(grids) == 1:
             return grids[self.primary]
         return FaceGrids(grids, self.primary)
+
+    # ------------------------------------------------------------------ model form
+    def model_form_variants(self) -> list[tuple[str, object, object, object]]:
+        """What the recordings leave open about the specimen and its set-up, as drops of
+        changed specimens: (name, clump, geometry, card) for each. The clump's resolution
+        one step down and up, the piece's width and thickness apart by
+        :data:`MODEL_FORM_ASPECT` either way, the tuber's modulus by a factor
+        :data:`MODEL_FORM_STIFFNESS` either way, and, where the dataset does not record them,
+        the release tilt (:data:`MODEL_FORM_TILT_DEG` either way) and the plate friction
+        (:data:`MODEL_FORM_FRICTION`)."""
+        from dataclasses import replace
+
+        from potatodem.shapes.library import PieceSize
+        from potatodem.workflows.common import specimen_as_recorded
+
+        primary = self.specimens[self.primary]
+
+        def of(sp, tilt=self.tilt_deg):
+            clump, com = sp.posed(tilt)
+            return clump, drop.DropGeometry.of(clump, com)
+
+        out = []
+        n = self.preset.clump_spheres
+        for name, spheres in (
+            ("resolution one step down", max(6, round(n / RESOLUTION_STEP))),
+            ("resolution one step up", round(n * RESOLUTION_STEP)),
+        ):
+            preset = replace(self.preset, clump_spheres=spheres)
+            sp = specimen_as_recorded(
+                self.dataset, "drop", preset, face=self.primary, **self._trial
+            )
+            out.append((f"{name} ({spheres} spheres)", *of(sp), self.card))
+        dims = primary.info["dimensions_mm"]
+        length, width, thick = (float(dims[k]) / 1000.0 for k in ("length", "width", "thickness"))
+        trial = {k: v for k, v in self._trial.items() if k != "size"}
+        for sign, name in ((1, "flatter"), (-1, "rounder")):
+            a = MODEL_FORM_ASPECT * sign
+            size = PieceSize(length, width * (1 + a), thick * (1 - a))
+            sp = specimen_as_recorded(
+                self.dataset, "drop", self.preset, face=self.primary, size=size, **trial
+            )
+            out.append((f"{name} by {MODEL_FORM_ASPECT:.0%}", *of(sp), self.card))
+        # the tuber's modulus is a literature value (or a measured one, to its spread): it
+        # sets how deep the landing presses in, and with it where a track's contact is
+        for factor in (MODEL_FORM_STIFFNESS, 1.0 / MODEL_FORM_STIFFNESS):
+            card = replace(
+                self.card,
+                shear_modulus_pa=self.card.shear_modulus_pa * factor,
+                youngs_modulus_pa={
+                    **self.card.youngs_modulus_pa,
+                    "potato": self.card.youngs_modulus_pa["potato"] * factor,
+                },
+            )
+            out.append((f"tuber modulus x{factor:.3g}", *of(primary), card))
+        if self.dataset.get("tests.drop.release_tilt_deg", None) is None:
+            for tilt in (MODEL_FORM_TILT_DEG, -MODEL_FORM_TILT_DEG):
+                out.append((f"released tilted {tilt:+g}°", *of(primary, tilt), self.card))
+        if self.dataset.get("tests.drop.friction", None) is None:
+            card = self.card.with_pair("friction", "potato", "steel", MODEL_FORM_FRICTION)
+            out.append((f"plate friction {MODEL_FORM_FRICTION:g}", *of(primary), card))
+        return out
+
+    def model_form(self, theta: float, heights_m, camera: dict | None = None) -> ModelForm:
+        """The baseline drop (``hertz`` at restitution ``theta``) and each
+        :meth:`model_form_variants` at every height: each variant's departure from the
+        baseline, observable by observable, through the recordings' extraction."""
+        heights = np.array(sorted({round(float(h), 6) for h in heights_m}))
+        variants = self.model_form_variants()
+        locked = self.specimens[self.primary].rotation == "locked"
+        specs = [self.spec(BASE, theta, h) for h in heights]
+        for name, clump, shape, card in variants:
+            card = card.with_pair("restitution", "potato", "steel", float(theta))
+            specs += [
+                drop.drop_spec(
+                    card,
+                    clump,
+                    float(h),
+                    self.preset,
+                    label=f"drop {h * 1000:.0f} mm, {BASE.describe(theta)}, {name}",
+                    geometry_=shape,
+                    bounces=BOUNCES,
+                    rotation_locked=locked,
+                )
+                for h in heights
+            ]
+        outcomes = self.run(specs)
+        obs = [
+            observe(o, heights[k % len(heights)], camera, self.tracked_point)
+            for k, o in enumerate(outcomes)
+        ]
+        base = {c: np.array([obs[j][c] for j in range(len(heights))]) for c in COMPONENTS}
+        deviations = {}
+        for v, (name, *_rest) in enumerate(variants, start=1):
+            mine = obs[v * len(heights) : (v + 1) * len(heights)]
+            deviations[name] = {c: np.array([m[c] for m in mine]) - base[c] for c in COMPONENTS}
+        return ModelForm(heights, deviations, [o.run_dir.name for o in outcomes])
+
+
+# What the recordings do not say of a drop's specimen and set-up, sampled as variants of
+# the baseline (assumptions, stated in the diagnosis): a hand release level to within 2°,
+# calipers on a curved piece to 5 % in its width and thickness, a clump resolution step of
+# a factor 1.6 in spheres, the tuber's modulus to a factor 2 (literature values for potato
+# flesh span about 1-5 MPa), and a plate friction of 0.4 where the dataset gives none.
+MODEL_FORM_TILT_DEG = 2.0
+MODEL_FORM_ASPECT = 0.05
+MODEL_FORM_FRICTION = 0.4
+MODEL_FORM_STIFFNESS = 2.0
+RESOLUTION_STEP = 1.6
+
+
+@dataclass(frozen=True)
+class ModelForm:
+    """The model-form ensemble: each variant's departure from the baseline drop, per
+    observable and release height. Its second moment about the baseline is the covariance
+    of the model's discrepancy from a specimen it cannot tell from its own: an additive
+    term, shared by every drop from one height (Kennedy and O'Hagan 2001, with the
+    discrepancy's covariance taken from the ensemble rather than fitted)."""
+
+    heights: np.ndarray  # m, sorted
+    deviations: dict[str, dict[str, np.ndarray]]  # variant -> component -> (heights,)
+    runs: list[str] = field(default_factory=list)
+
+    def matrix(self, components=COMPONENTS) -> np.ndarray:
+        """(variants, cells): the departures, cell ``c * heights + j`` for component
+        ``c`` (of ``components``) at height ``j``."""
+        return np.array(
+            [np.concatenate([d[c] for c in components]) for d in self.deviations.values()]
+        )
+
+    def covariance(self, components=COMPONENTS) -> np.ndarray:
+        m = self.matrix(components)
+        return m.T @ m / len(m)
+
+    def sd(self) -> dict[str, list[float]]:
+        """The discrepancy's sd per component and height (the spread of the variants about
+        the baseline)."""
+        return {
+            c: [
+                float(v)
+                for v in np.sqrt(np.mean([d[c] ** 2 for d in self.deviations.values()], axis=0))
+            ]
+            for c in COMPONENTS
+        }
+
+    def cell(self, heights_m) -> np.ndarray:
+        """Each height's index among :attr:`heights`."""
+        h = np.asarray(heights_m, dtype=float)
+        return np.abs(h[:, None] - self.heights[None, :]).argmin(axis=1)
+
+    def describe(self) -> dict:
+        return {
+            "variants": list(self.deviations),
+            "heights_mm": [float(h * 1000) for h in self.heights],
+            "sd": self.sd(),
+            "runs": len(self.runs),
+            "assumptions": {
+                "release_tilt_deg": MODEL_FORM_TILT_DEG,
+                "aspect_fraction": MODEL_FORM_ASPECT,
+                "resolution_step": RESOLUTION_STEP,
+                "plate_friction": MODEL_FORM_FRICTION,
+                "modulus_factor": MODEL_FORM_STIFFNESS,
+            },
+        }
 
 
 # the column of the drop deck's track each tracked point is

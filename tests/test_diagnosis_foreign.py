@@ -1,0 +1,101 @@
+"""The diagnosis on drop recordings it did not make: ``benchmarks/foreign/drop.py`` builds
+its pieces another way (greedy inscribed spheres in a cut ellipsoid), drops them with its
+own deck (plate friction on, a small unrecorded tilt, the piece held from turning or free)
+and films them with its own camera (frames from before the release, correlated tracking
+noise, release heights scattered by 1 mm). Smoke fidelity; one null and one concealed case,
+as the full benchmark (``benchmarks/concealed/run.py --generator foreign``) scores them."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from potatodem.campaign import RunStore
+from potatodem.datasets import load_dataset
+from potatodem.diagnosis.diagnose import diagnose_dataset
+from potatodem.presets import get_preset
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _foreign():
+    name = "foreign_drop"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks/foreign/drop.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    return RunStore(tmp_path_factory.mktemp("foreign-runs"))
+
+
+# a short campaign: 12 drops from four heights
+SHORT = {"heights_mm": (150.0, 300.0, 500.0, 750.0), "trials_per_height": 3}
+
+
+# the set-up of the null case, which the concealed one shares (its piece, clumps and runs)
+CUT_HELD = {"face": "cut", "rotation": "held", "tracked": "lowest", "restitution": 0.72}
+
+
+def _diagnosed(case_id: str, tmp_path: Path, store: RunStore):
+    foreign = _foreign()
+    case = replace(foreign.CASES[case_id], **SHORT, **CUT_HELD)
+    dataset_dir, answer = foreign.generate(case, 0, tmp_path / case_id, report=lambda line: None)
+    result = diagnose_dataset(
+        load_dataset(dataset_dir),
+        get_preset("smoke"),
+        store,
+        tmp_path / "diagnosis",
+        workers=2,
+        bootstrap=99,
+        seed=0,
+        tests=("drop",),
+    )
+    return dataset_dir, answer, result
+
+
+@pytest.mark.liggghts
+def test_a_foreign_null_campaign_is_not_read_as_a_height_datum(tmp_path, store):
+    """Cut face down, held from turning, the lowest point tracked: the foreign piece presses
+    into the plate otherwise than the tool's clump, which a model taken as exact reads as a
+    release-height datum of about 2 mm. With the model-form ensemble in the likelihood the
+    datum is named as not distinguishable from the specimen model, and nothing is accepted."""
+    dataset_dir, answer, result = _diagnosed("foreign-drop-null-cut-held", tmp_path, store)
+    # the recordings are the laboratory's kind: frames before the release, the sizes and
+    # the weighed mass of the foreign piece, the set-up it was dropped in
+    tracks = pd.read_csv(dataset_dir / "recordings/drop_tracks.csv", comment="#")
+    first = tracks[tracks["trial_id"] == "F001"]["z_mm"].to_numpy()
+    assert np.ptp(first[:4]) < 4.0  # still in the hand (tracking noise only)
+    trials = pd.read_csv(dataset_dir / "recordings/drop_trials.csv", comment="#")
+    assert set(trials["face"]) == {"cut"} and trials["mass_g"].between(20, 60).all()
+    assert answer["piece"]["spheres"] == 18
+
+    assert result["accepted"] == []
+    drop = result["tests"]["drop"]
+    assert len(drop["model_form"]["variants"]) >= 6
+    datum = next(c for c in drop["candidates"] if c["id"] == "height-datum")
+    assert datum["delta_bic_form_exact"] >= 10  # what the exact model would have accepted
+    assert datum["distinguishable"] is False and "bic" in datum["failed"]
+    assert "height-datum is not distinguishable from the specimen model" in result["statement"]
+
+
+@pytest.mark.liggghts
+def test_a_foreign_frame_rate_error_is_found_and_bounded(tmp_path, store):
+    """The same piece and set-up filmed by a camera whose frames come 1.5 % faster than
+    it says: found first, through the model's discrepancy, and measured to within 0.3 %."""
+    _, answer, result = _diagnosed("foreign-drop-frame-rate", tmp_path, store)
+    assert result["accepted"][:1] == ["frame-rate"], result["statement"]
+    top = result["candidates"][0]
+    value = top["parameters"]["time_scale_factor"]["value"]
+    lo, hi = top["parameters"]["time_scale_factor"]["interval_95"]
+    truth = answer["truth"]["time_scale_factor"]
+    assert abs(value - truth) < 0.003 and hi - lo < 0.01
