@@ -21,7 +21,7 @@ if str(TESTS_DIR) not in sys.path:
 
 # the slowest test files, slowest first: collected first, so that pytest-xdist's per-file
 # scheduling (make test) starts them at once and keeps every worker busy to the end
-SLOW_FIRST = ("test_diagnosis_liggghts.py", "test_diagnosis_hopper.py")
+SLOW_FIRST = ("test_diagnosis_liggghts.py", "test_diagnosis_hopper.py", "test_diagnosis_foreign.py")
 
 
 def pytest_collection_modifyitems(config, items):

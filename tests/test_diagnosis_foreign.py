@@ -38,8 +38,9 @@ def store(tmp_path_factory):
     return RunStore(tmp_path_factory.mktemp("foreign-runs"))
 
 
-# a short campaign: 12 drops from four heights
-SHORT = {"heights_mm": (150.0, 300.0, 500.0, 750.0), "trials_per_height": 3}
+# a short campaign, 12 drops from four heights, of a piece whose sizes were not measured
+# (the dataset's mean piece stands for it: its clumps are the other smoke tests')
+SHORT = {"heights_mm": (150.0, 300.0, 500.0, 750.0), "trials_per_height": 3, "record_sizes": False}
 
 
 # the set-up of the null case, which the concealed one shares (its piece, clumps and runs)

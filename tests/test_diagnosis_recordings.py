@@ -70,17 +70,35 @@ def test_a_trial_without_track_rows_is_named(tmp_path):
         load_drop(load_dataset(root))
 
 
-def test_a_track_too_short_to_fit_names_the_trial_and_line(tmp_path):
-    root = write_tracked(tmp_path)
+def _cut_tracks(root, trials, frames=5):
+    """Keep only the first ``frames`` rows of each of ``trials``' tracks."""
     path = root / "recordings" / "drop_tracks.csv"
     lines = path.read_text().splitlines()
-    keep = [lines[0]] + [ln for ln in lines[1:] if not ln.startswith("T2,")]
-    keep += [ln for ln in lines[1:] if ln.startswith("T2,")][:5]
+    keep = [lines[0]] + [
+        ln for ln in lines[1:] if not ln.startswith(tuple(f"{t}," for t in trials))
+    ]
+    for t in trials:
+        keep += [ln for ln in lines[1:] if ln.startswith(f"{t},")][:frames]
     path.write_text("\n".join(keep) + "\n")
+
+
+def test_a_track_too_short_to_fit_is_left_out_and_named_with_its_line(tmp_path):
+    root = write_tracked(tmp_path, heights=(300, 300, 300, 500, 500, 500))
+    _cut_tracks(root, ["T2"])
+    obs = load_drop(load_dataset(root))
+    assert list(obs.table["trial_id"]) == ["T1", "T3", "T4", "T5", "T6"]
+    [bad] = obs.left_out
+    assert bad["trial"] == "T2" and bad["line"] > 1 and "too short" in bad["reason"]
+    assert "1 left out" in obs.source and "T2 (line " in obs.source
+
+
+def test_recordings_whose_tracks_are_mostly_unreadable_are_refused_naming_the_first(tmp_path):
+    root = write_tracked(tmp_path)
+    _cut_tracks(root, ["T2", "T3", "T4"])
     with pytest.raises(DatasetError) as err:
         load_drop(load_dataset(root))
     text = str(err.value)
-    assert "drop_tracks.csv" in text and "trial 'T2'" in text and "line " in text
+    assert "drop_tracks.csv" in text and "trial 'T2'" in text and "3 of 4 tracks" in text
 
 
 def test_diagnose_reports_a_bad_recording_in_one_line(tmp_path):

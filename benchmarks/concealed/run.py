@@ -154,16 +154,21 @@ def main(argv=None) -> int:
                 print(f"{case_id} seed {seed}: refused: {exc}", flush=True)
                 continue
             t1 = time.perf_counter()
-            result = diagnose_dataset(
-                load_dataset(dataset_dir),
-                fidelity(case.test),
-                store,
-                folder / "diagnosis",
-                workers=args.workers,
-                bootstrap=args.bootstrap,
-                seed=seed,
-                tests=(case.test,),
-            )
+            try:
+                result = diagnose_dataset(
+                    load_dataset(dataset_dir),
+                    fidelity(case.test),
+                    store,
+                    folder / "diagnosis",
+                    workers=args.workers,
+                    bootstrap=args.bootstrap,
+                    seed=seed,
+                    tests=(case.test,),
+                )
+            except PotatodemError as exc:  # the recordings refused: a generator's fault
+                rows.append({"case": case_id, "seed": seed, "refused": str(exc)})
+                print(f"{case_id} seed {seed}: diagnosis refused: {exc}", flush=True)
+                continue
             row = score(answer, result)
             row.update(
                 {

@@ -75,6 +75,9 @@ class ForeignDropCase:
     pre_release_s: tuple[float, float] = (0.05, 0.25)  # frames before the release, range
     spread: float = 0.01  # drop-to-drop sd of the restitution
     minutes_per_trial: float = 2.5
+    # the calipers' sizes of the piece in the trial table (False: not measured, the
+    # dataset's mean sizes of the subtype stand for it)
+    record_sizes: bool = True
     note: str = ""
     test = "drop"
 
@@ -240,7 +243,7 @@ fix cof all property/global coefficientFriction peratomtypepair 2 0.5 {mu:.4f} {
 fix g all gravity 9.81 vector 0 0 -1
 fix plate all wall/gran model {wall_model} tangential history primitive type 2 zplane 0.0
 fix piece all particletemplate/multisphere 15485863 atom_type 1 density constant {rho} &
-  nspheres {n} ntry 400000 spheres file piece.txt scale 1.0 type 1{tflag}
+  nspheres {n} ntry 100000 spheres file piece.txt scale 1.0 type 1{tflag}
 fix pieces all particledistribution/discrete 32452843 1 piece 1.0
 region hand block -0.001 0.001 -0.001 0.001 {zlo:.6f} {zhi:.6f} units box
 fix hold all insert/pack seed 86028157 distributiontemplate pieces maxattempt 5000 &
@@ -347,10 +350,15 @@ def run_drop(piece: Piece, turn: np.ndarray, height_m: float, e: float, case, fo
     mass = float(re.search(r"mass = ([0-9.eE+-]+)", log).group(1))
     path = pd.read_csv(folder / "path.txt", sep=r"\s+", skiprows=1, names=["t", "zc", "zl"])
     t, zc, zl = (path[c].to_numpy() for c in ("t", "zc", "zl"))
-    # a piece that rolls off the plate's edge leaves the box: the camera's view ends there
+    # a piece that rolls off the plate's edge leaves the box (and the camera's view)
     gone = np.flatnonzero((zc == 0.0) | ~np.isfinite(zl) | (np.abs(zl) > 10.0))
-    end = int(gone[0]) if len(gone) else len(t)
-    return t[:end], zc[:end], zl[:end], mass
+    if len(gone):
+        raise LeftTheView(f"the piece left the plate at t = {t[gone[0]]:.3f} s")
+    return t, zc, zl, mass
+
+
+class LeftTheView(RuntimeError):
+    """The piece rolled off the plate (out of the box) before the track's end."""
 
 
 # --------------------------------------------------------------------------- camera
@@ -410,8 +418,8 @@ def generate(case: ForeignDropCase, seed: int, out_dir: Path, report=print) -> t
     work = Path(tempfile.mkdtemp(prefix="foreign-drop-"))
     try:
         for i in range(len(heights)):
-            # a drop whose piece barely rebounds (it landed on an edge and rocked) is done
-            # again, as a laboratory would: its camera cannot resolve the bounce
+            # a drop whose piece barely rebounds (it landed on an edge and rocked) or rolls
+            # out of view is done again, as a laboratory would
             for _attempt in range(5):
                 turn = rotation(
                     case.face,
@@ -419,9 +427,18 @@ def generate(case: ForeignDropCase, seed: int, out_dir: Path, report=print) -> t
                     rng.uniform(0, 2 * math.pi),
                     rng.uniform(0, 2 * math.pi),
                 )
-                t, zc, zl, mass = run_drop(
-                    piece, turn, float(true_h[i]), float(restitution[i]), case, work / f"d{i:03d}"
-                )
+                try:
+                    t, zc, zl, mass = run_drop(
+                        piece,
+                        turn,
+                        float(true_h[i]),
+                        float(restitution[i]),
+                        case,
+                        work / f"d{i:03d}",
+                    )
+                except LeftTheView:
+                    redone += 1
+                    continue
                 z = zl if case.tracked == "lowest" else zc
                 ft, fz = film(
                     t,
@@ -453,9 +470,10 @@ def generate(case: ForeignDropCase, seed: int, out_dir: Path, report=print) -> t
         shutil.rmtree(work, ignore_errors=True)
     plan = pd.DataFrame(rows)
     calipers = piece.calipers_mm
-    for name, value in zip(("length_mm", "width_mm", "thickness_mm"), calipers, strict=True):
-        plan[name] = round(value, 1)
-    plan["subtype"] = "single_cut_normal"
+    if case.record_sizes:
+        for name, value in zip(("length_mm", "width_mm", "thickness_mm"), calipers, strict=True):
+            plan[name] = round(value, 1)
+        plan["subtype"] = "single_cut_normal"
     order_idx = np.argsort(plan["order"].to_numpy())
     plan = plan.iloc[order_idx].reset_index(drop=True)
     dataset = write_dataset(

@@ -132,6 +132,12 @@ def statement(selection: dict, problem: drop_diag.Problem) -> str:
                 "The smallest departures these recordings would have detected (BIC gain "
                 f"{drop_diag.GATE_BIC:g}): " + ", ".join(det) + "."
             )
+    left = getattr(problem.obs, "left_out", None)
+    if left:
+        lines.append(
+            f"{len(left)} track(s) left out, no bounce resolved (a tumbling or rolling piece, "
+            "a track cut short): " + ", ".join(b["trial"] for b in left) + "."
+        )
     form = problem.model_form
     if form is not None:
         sd = form.sd()
@@ -355,6 +361,7 @@ def _test_result(problem, selection, confirmation, plot: Path, extra: dict) -> d
             "noise_sd": problem.noise_profile(),
             "camera": problem.obs.camera,
             "trials": int(len(problem.obs.table)),
+            "left_out": list(getattr(problem.obs, "left_out", [])),
         },
         "grids": {
             k: {

@@ -21,7 +21,7 @@ through. Bad rows get one line naming the file, line and column.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +52,9 @@ class DropObservations:
     source: str
     camera: dict | None = None  # tracks level: median frame rate and tracking noise
     correlation: np.ndarray | None = None  # tracks level: the components' within-height one
+    # tracks the extraction could not read (no bounce resolved: a tumbling or rolling
+    # piece, a track cut short), left out and named: trial, line of the tracks file, why
+    left_out: list[dict] = field(default_factory=list)
 
     @property
     def n(self) -> int:
@@ -156,7 +159,7 @@ def load_drop(dataset) -> DropObservations:
                 "release_height_mm",
             )
     by_trial = {k: g for k, g in tracks.table.groupby(tracks.table["trial_id"].astype(str))}
-    rows, rates, noises = [], [], []
+    rows, rates, noises, kept, left_out = [], [], [], [], []
     for i, trial in enumerate(ids):
         if trial not in by_trial:
             raise DatasetError(
@@ -174,7 +177,9 @@ def load_drop(dataset) -> DropObservations:
         try:
             obs = track_observables(t, z)
         except PotatodemError as exc:
-            raise DatasetError(tracks.path, f"trial {trial!r}: {exc}", first, "z_mm") from None
+            left_out.append({"trial": trial, "line": first, "reason": str(exc)})
+            continue
+        kept.append(i)
         h = float(table["release_height_mm"].iloc[i]) / 1000.0
         rows.append(
             {
@@ -183,6 +188,16 @@ def load_drop(dataset) -> DropObservations:
                 "frames": len(t),
             }
         )
+    if len(left_out) * 2 > len(ids):  # most tracks unreadable: the file, not the drops
+        bad = left_out[0]
+        raise DatasetError(
+            tracks.path,
+            f"trial {bad['trial']!r}: {bad['reason']} ({len(left_out)} of {len(ids)} tracks "
+            "unreadable)",
+            bad["line"],
+            "z_mm",
+        )
+    table = table.iloc[kept]
     out = pd.concat([table.reset_index(drop=True), pd.DataFrame(rows)], axis=1)
     out["height_m"] = out["release_height_mm"] / 1000.0
     out["hours"] = out["elapsed_min"] / 60.0
@@ -193,9 +208,16 @@ def load_drop(dataset) -> DropObservations:
         out,
         sigma,
         drop_model.COMPONENTS,
-        f"{len(out)} tracked drops ({trials_path.name}, {tracks_path.name})",
+        f"{len(out)} tracked drops ({trials_path.name}, {tracks_path.name})"
+        + (
+            f"; {len(left_out)} left out, no bounce resolved: "
+            + ", ".join(f"{b['trial']} (line {b['line']})" for b in left_out)
+            if left_out
+            else ""
+        ),
         {"fps": float(np.median(rates)), "noise_m": float(np.median(noises))},
         correlation,
+        left_out,
     )
 
 
