@@ -96,6 +96,35 @@ def test_the_doe_chain_finds_the_pair_that_gives_the_target(synthetic_campaign, 
     assert (tmp_path / "result.json").exists() and (tmp_path / "pareto.png").exists()
     card = (tmp_path / workflow.CARD).read_text()
     assert "calibrated: tuber–tuber static friction" in card
+    # the answer is a region: the equivalence curve gives the target, the data fix the
+    # combination along the response's gradient, and the rule that chose the card's pair
+    stored = json.loads((tmp_path / "result.json").read_text())
+    block = stored["region"]
+    assert block["held"] == {"X2": pytest.approx(0.445)}
+    assert block["measured"]["n"] == 10 and "assumed" in block["measured"]["sd_source"]
+    # the replicate piles (centre points, confirmations, ascent steps the surface repeats)
+    # give the synthetic scatter back (sd 0.05°)
+    assert block["pile_scatter"]["df"] >= 8
+    assert 0.02 < block["pile_scatter"]["sd_deg"] < 0.1
+    curve = [p for line in block["curve"] for p in line]
+    assert len(curve) > 10
+    for p in curve:
+        assert synthetic_angle({**point, "X5": p["X5"], "X6": p["X6"]}) == pytest.approx(
+            26.7, abs=0.1
+        )
+    grad = np.array([30.0 - 24.0 * (point["X5"] - 0.5), 60.0])
+    combination = block["determined"]["combination"]
+    assert [combination["X5"], combination["X6"]] == pytest.approx(
+        list(grad / np.linalg.norm(grad)), abs=0.02
+    )
+    assert block["card"]["inside_region"] and block["card"]["X5"] == point["X5"]
+    rule = workflow.RULE_CURVE.format(held="X2 held at 0.445")
+    assert stored["calibrated"]["rule"] == rule == block["card"]["rule"]
+    assert 0 < block["fraction_of_box"] < 1
+    text = workflow.summary(stored)
+    assert "the data fix" in text and "along the equivalence curve X5 runs from" in text
+    assert rule in text and "assumed: the recording gives no sd" in text
+    assert (tmp_path / "region.png").stat().st_size > 5000
 
 
 def test_a_stage_stops_the_chain_and_writes_what_it_has(synthetic_campaign, tmp_path):
@@ -115,6 +144,7 @@ def test_the_sequential_route_needs_fewer_runs_on_the_same_response(synthetic_ca
     assert runs["sequential"] <= workflow.SEQUENTIAL_MAX and runs["confirm"] == workflow.CONFIRM_MIN
     assert synthetic_angle(result["confirm"]["point"]) == pytest.approx(26.7, abs=0.5)
     assert result["sequential"]["equivalent_pairs"]
+    assert result["calibrated"]["rule"] == workflow.RULE_SEQUENTIAL
 
 
 def test_a_bad_factor_setting_is_one_line_and_exit_2():

@@ -335,3 +335,41 @@ def pareto_plot(effects, path: Path) -> None:
     ax.set_title("Pareto chart of main effects (red: positive, blue: negative)")
     ax.legend(loc="lower right", fontsize=8)
     _save(fig, path)
+
+
+def region_plot(block: dict, path: Path, runs: list[dict] | None = None) -> None:
+    """The likelihood region of two factors (shaded), the equivalence curve (solid), the
+    band's edges (dashed), the card's pair (star) and, when given, the runs' pairs.
+
+    ``block``: a ``region`` block of a repose result (:mod:`potatodem.fitting.region`).
+    """
+    x, y = block["factors"]
+    a1, a2 = np.asarray(block["grid"][x]), np.asarray(block["grid"][y])
+    inside = np.array([[c == "1" for c in row] for row in block["grid"]["inside_rows"]])
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    ax.contourf(a1, a2, inside.astype(float), levels=[0.5, 1.5], colors=["C0"], alpha=0.25)
+    for k, line in enumerate(block["curve"]):
+        label = "equivalence curve (predicted = measured)" if k == 0 else None
+        ax.plot([p[x] for p in line], [p[y] for p in line], "C0-", lw=2, label=label)
+    first = True
+    for lines in block["band_edges"].values():
+        for line in lines:
+            label = f"band edge (±{block['z']:g}·σ)" if first else None
+            ax.plot([p[x] for p in line], [p[y] for p in line], "C0--", lw=1, label=label)
+            first = False
+    if runs:
+        ax.plot([r[x] for r in runs], [r[y] for r in runs], "k.", ms=5, label="surface runs")
+    card = block["card"]
+    ax.plot(card[x], card[y], "r*", ms=14, label="the card's pair")
+    ax.set_xlim(a1[0], a1[-1])
+    ax.set_ylim(a2[0], a2[-1])
+    ax.set_xlabel(f"{x} (natural units)")
+    ax.set_ylabel(f"{y} (natural units)")
+    held = ", ".join(f"{n} = {v:g}" for n, v in block.get("held", {}).items())
+    ax.set_title(
+        f"Likelihood region for {block['target']:g}° (shaded, {block['fraction_of_box']:.0%} of "
+        f"the box){', ' + held if held else ''}",
+        fontsize=9,
+    )
+    ax.legend(loc="best", fontsize=7)
+    _save(fig, path)

@@ -1180,6 +1180,7 @@ def _headline(symbol: str, value: Any, iv: Any, study: Any) -> str:
 
 REPOSE_IMAGES = [
     ("pareto.png", "Pareto chart of the screening effects"),
+    ("region.png", "The likelihood region of (X5, X6), the equivalence curve and its band"),
     ("contour_*.png", "Contour of the predicted angle over {pair}, the others at their centre"),
     ("surface_*.png", "Response surface of the angle over {pair}, the others at their centre"),
     ("confirmation-pile.png", "The last confirmation pile"),
@@ -1298,6 +1299,8 @@ def repose_section(ctx: Context, sec: Section, loaded: Loaded) -> None:
         note=_text(cal.get("interval_rule")),
     )
     sec.text(data.get("equivalence"), "Equivalence")
+    sec.text(cal.get("rule"), "The rule that picked the card's pair")
+    _repose_region(sec, _dict(data.get("region")))
     runs = _dict(data.get("runs"))
     if runs:
         by_stage = ", ".join(f"{k} {v}" for k, v in _dict(runs.get("by_stage")).items())
@@ -1315,6 +1318,43 @@ def repose_section(ctx: Context, sec: Section, loaded: Loaded) -> None:
         sec.headline = f"partial: stopped after {loaded.partial_stage}"
     else:
         sec.headline = "no calibrated value"
+
+
+def _repose_region(sec: Section, block: dict) -> None:
+    """The likelihood region of (X5, X6): its extent, the determined combination, the
+    curve's ends, the measured angle's sd with its source, and the region's words."""
+    if not block:
+        return
+    det = _dict(block.get("determined"))
+    measured = _dict(block.get("measured"))
+    combo = _dict(det.get("combination"))
+    extent, curve = _dict(block.get("extent")), _dict(block.get("curve_extent"))
+    sec.facts(
+        [
+            ("rule", _text(block.get("rule"))),
+            (
+                "measured sd (°)",
+                f"{num(measured.get('sd_deg'))} ({_text(measured.get('sd_source'))})"
+                if measured
+                else None,
+            ),
+            ("pile-to-pile sd (°)", num(dig(block, "pile_scatter", "sd_deg"))),
+            ("region X5", interval(extent.get("X5"))),
+            ("region X6", interval(extent.get("X6"))),
+            ("fraction of the box", num(block.get("fraction_of_box"))),
+            (
+                "determined combination",
+                " + ".join(f"{fixed(v)}·{k}" for k, v in combo.items())
+                + f" = {fixed(det.get('value'))} ± {fixed(det.get('half_width'))}"
+                if combo
+                else None,
+            ),
+            ("curve X5", interval(curve.get("X5"))),
+            ("curve X6", interval(curve.get("X6"))),
+        ],
+        "Likelihood region of (X5, X6)",
+    )
+    sec.text("\n".join(w for w in _list(block.get("words")) if isinstance(w, str)), "In words")
 
 
 def _pairs_table(sec: Section, pairs: list[dict], title: str, most: int = 25) -> None:

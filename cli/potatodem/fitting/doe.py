@@ -337,7 +337,8 @@ class QuadraticRSM:
     with those columns, or an array in that order). Without ``factors`` X is coded already.
     ``drop``: term names to leave out (e.g. ``["A²"]``), to compare reduced models.
 
-    After ``fit``: ``terms_``, ``coef_`` (intercept first, coded units), ``anova_`` (Model, each
+    After ``fit``: ``terms_``, ``coef_`` (intercept first, coded units), ``cov_`` (their
+    covariance), ``residual_df_``, ``anova_`` (Model, each
     term with partial sums of squares, Residual, Lack of Fit, Pure Error, Cor Total: SS, df,
     MS, F, p), ``r2_``, ``adj_r2_``, ``pred_r2_``, ``press_``, ``std_dev_``, ``mean_``,
     ``cv_percent_``, ``adeq_precision_``, ``factor_names_``.
@@ -376,11 +377,23 @@ class QuadraticRSM:
         for key in ("r2", "adj_r2", "pred_r2", "press", "std_dev", "mean", "cv_percent"):
             setattr(self, f"{key}_", summary[key])
         self.adeq_precision_ = summary["adeq_precision"]
+        # the coefficients' covariance: the residual mean square times (X'X)^-1
+        full = np.column_stack([np.ones(len(y)), _features(coded, self.term_indices_)])
+        self.residual_df_ = len(y) - full.shape[1]
+        self.cov_ = self.std_dev_**2 * np.linalg.pinv(full.T @ full)
         return self
 
     def predict(self, X) -> np.ndarray:
         coded = self._coded_matrix(X)
         return self.coef_[0] + _features(coded, self.term_indices_) @ self.coef_[1:]
+
+    def predict_se(self, X) -> np.ndarray:
+        """The standard error of the mean prediction at ``X``: sqrt(x' cov x), with ``cov_``
+        the coefficients' covariance from the residual mean square (as Design-Expert's
+        "SE Mean")."""
+        coded = self._coded_matrix(X)
+        full = np.column_stack([np.ones(len(coded)), _features(coded, self.term_indices_)])
+        return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", full, self.cov_, full), 0.0))
 
     def equation(self, response: str = "y") -> str:
         """The coded equation, Design-Expert style: ``y = b0 + bA·A + … + bA²·A²``."""

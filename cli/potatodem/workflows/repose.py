@@ -16,6 +16,12 @@ DoE route (``route="doe"``), as the study did it:
    study: 0.445), and the curve of equivalent (static, rolling) pairs;
 5. confirm: replicate runs at the optimum, their mean and interval against the target.
 
+One angle cannot fix two coefficients, so the DoE result also carries the answer as a
+region (``region``, :func:`region_block`): the likelihood region of (X5, X6) over the
+surface's box given the measured angle's sd and n and the pile-to-pile scatter of the
+replicate piles, the equivalence curve with its band, the combination the angle determines
+and the one it leaves open; the card's pair is the one a stated rule picks (``card_rule``).
+
 Sequential route (``route="sequential"``): a Gaussian-process model of the angle over the
 inter-tuber static and rolling friction (the other factors held as in step 4), each next
 run placed where the model is least sure whether the angle hits the target, until the
@@ -27,6 +33,7 @@ pile (about 2.5° at the quick preset), so replicated centre points carry real p
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import time
@@ -43,9 +50,9 @@ from potatodem import __version__, engine
 from potatodem.campaign import RunStore, execute, write_json_atomic, write_text_atomic
 from potatodem.errors import PotatodemError
 from potatodem.experiments import repose
-from potatodem.fitting import doe
+from potatodem.fitting import doe, region
 from potatodem.materials import MaterialCard, card_from_dataset, check_range
-from potatodem.plots import pareto_plot
+from potatodem.plots import pareto_plot, region_plot
 from potatodem.presets import Preset
 from potatodem.shapes.mix import ClumpMix, mix_from_dataset
 from potatodem.workflows.common import material_card_text, mix_mass_check, run_provenance
@@ -395,6 +402,171 @@ def factor_intervals(model, point: dict, names, half_width_deg: float) -> dict:
     return out
 
 
+# -- the answer as a region ----------------------------------------------------------------
+
+RULE_CURVE = (
+    "the point of the equivalence curve nearest the surface's design centre in coded units, "
+    "{held}: the study's optimisation of the fitted surface to the measured angle"
+)
+RULE_NEAREST = (
+    "the surface does not reach the measured angle inside its box: the point of a 41 × 41 "
+    "grid over the box whose predicted angle is nearest to it, {held}"
+)
+RULE_SEQUENTIAL = (
+    "the point of the Gaussian-process model's target level (predicted angle within "
+    f"{SEQUENTIAL_TOLERANCE_DEG:g}° of the measured one) nearest the middle of the factor ranges"
+)
+PROFILE_POINTS = 21  # values of each held surface factor in the profile over its box
+
+
+def card_rule(result: dict) -> str:
+    """The stated rule that picked the card's pair out of the equivalent ones."""
+    if result["route"] != "doe":
+        return RULE_SEQUENTIAL
+    held = ", ".join(f"{n} held at {v:g}" for n, v in result["optimise"]["fixed"].items())
+    rule = RULE_CURVE if result["optimise"]["reached"] else RULE_NEAREST
+    return rule.format(held=held or "no factor held")
+
+
+def pile_scatter(log: list[dict]) -> dict:
+    """The pile-to-pile scatter from the replicate piles of the log (runs at the same six
+    factor values, other seeds): pooled sd, its df, and the groups it pools."""
+    groups: dict[tuple, list[dict]] = {}
+    for row in log:
+        groups.setdefault(tuple(round(float(row[n]), 9) for n in FACTORS), []).append(row)
+    replicated = [g for g in groups.values() if len(g) > 1]
+    sd, df = region.pooled_sd([[r["angle_deg"] for r in g] for g in replicated])
+    return {
+        "sd_deg": sd,
+        "df": df,
+        "groups": [
+            {
+                "stages": sorted({r["stage"] for r in g}),
+                "n": len(g),
+                "mean_deg": float(np.mean([r["angle_deg"] for r in g])),
+                "sd_deg": float(np.std([r["angle_deg"] for r in g], ddof=1)),
+                **{n: float(g[0][n]) for n in CALIBRATED},
+            }
+            for g in replicated
+        ],
+    }
+
+
+def region_block(model, held: dict[str, float], result: dict, log: list[dict]) -> dict:
+    """The likelihood region of (X5, X6) over the surface's box, its equivalence curve
+    and band, the combination the measured angle determines, the profile over the held
+    surface factors, and the card's pair with the rule that chose it.
+
+    ``held``: each surface factor other than X5 and X6 at the value the calibration holds
+    it. The measured angle's sd comes from the dataset; without one it is taken equal to
+    the simulated pile-to-pile sd (an assumption, said so in ``assumptions``).
+    """
+    names = model.factor_names_
+    levels = dict(model.factors)
+    box = {n: (levels[n][0], levels[n][2]) for n in CALIBRATED}
+    others = {n: float(held[n]) for n in names if n not in CALIBRATED}
+    target = result["target"]
+    scatter = pile_scatter(log)
+    assumptions = []
+    if target["sd_deg"] is not None:
+        sd, sd_source = float(target["sd_deg"]), "the recording"
+    elif math.isfinite(scatter["sd_deg"]):
+        sd, sd_source = scatter["sd_deg"], "assumed: the simulated pile-to-pile sd"
+        assumptions.append(
+            "the recording gives no sd of the measured angle: the laboratory's pile-to-pile sd "
+            f"is taken equal to the simulated one ({sd:.2f}°, pooled over {scatter['df']} df "
+            "of replicate piles)"
+        )
+    else:
+        sd, sd_source = model.std_dev_, "assumed: the surface's residual sd"
+        assumptions.append(
+            "the recording gives no sd of the measured angle and no pile was replicated: the "
+            f"laboratory's pile-to-pile sd is taken equal to the surface's residual sd ({sd:.2f}°)"
+        )
+    n_measured = int(target["n"])
+
+    def predictor(values: dict[str, float]):
+        def predict(pairs: np.ndarray):
+            rows = np.empty((len(pairs), len(names)))
+            for j, n in enumerate(names):
+                rows[:, j] = pairs[:, CALIBRATED.index(n)] if n in CALIBRATED else values[n]
+            return model.predict(rows), model.predict_se(rows)
+
+        return predict
+
+    point = {n: float(result["optimise"]["values"][n]) for n in CALIBRATED}
+    variance = sd**2 / n_measured
+    block = region.likelihood_region(predictor(others), box, target["angle_deg"], variance, point)
+    block["held"] = others
+    block["measured"] = {
+        "angle_deg": target["angle_deg"],
+        "sd_deg": sd,
+        "sd_source": sd_source,
+        "n": n_measured,
+    }
+    block["pile_scatter"] = scatter
+    block["surface_residual_sd_deg"] = float(model.std_dev_)
+    if others:  # the held factors free over their box: the region's union
+        axes = [np.linspace(levels[n][0], levels[n][2], PROFILE_POINTS) for n in others]
+        union = None
+        for combo in itertools.product(*axes):
+            values = dict(zip(others, combo, strict=True))
+            inside = region.inside_mask(predictor(values), box, target["angle_deg"], variance)
+            union = inside if union is None else union | inside
+        grid = region.grid_points(box)
+        block["profile"] = {
+            "free": {n: [levels[n][0], levels[n][2]] for n in others},
+            "fraction_of_box": float(union.mean()),
+            "extent": {
+                n: [float(grid[union, k].min()), float(grid[union, k].max())]
+                for k, n in enumerate(CALIBRATED)
+            }
+            if union.any()
+            else None,
+            "note": "the pairs inside the band for some value of "
+            + ", ".join(f"{n} in [{levels[n][0]:g}, {levels[n][2]:g}]" for n in others)
+            + " (the held factors let free over the surface's box)",
+        }
+    z = (block["at_point"]["predicted_deg"] - target["angle_deg"]) / (
+        block["at_point"]["half_width_deg"] / block["z"]
+    )
+    block["card"] = {
+        **point,
+        "rule": card_rule(result),
+        "predicted_deg": block["at_point"]["predicted_deg"],
+        "inside_region": bool(abs(z) <= block["z"]),
+    }
+    conf = result.get("confirm")
+    if conf and len(conf["angles_deg"]) > 1:
+        se = block["at_point"]["se_pred_deg"]
+        both = math.hypot(se, conf["sd_deg"] / math.sqrt(len(conf["angles_deg"])))
+        miss = conf["mean_deg"] - block["at_point"]["predicted_deg"]
+        block["confirmation_check"] = {
+            "mean_deg": conf["mean_deg"],
+            "predicted_deg": block["at_point"]["predicted_deg"],
+            "difference_deg": miss,
+            "se_deg": both,
+            "consistent": bool(abs(miss) <= block["z"] * both),
+        }
+        if not block["confirmation_check"]["consistent"]:
+            block["words"].append(
+                f"the confirmation piles ({conf['mean_deg']:.2f}°) miss the surface's prediction "
+                f"at the card's pair ({block['at_point']['predicted_deg']:.2f}°) by more than "
+                f"{block['z']:g}·σ (σ {both:.2f}°): the surface is biased there, and the region "
+                "around it is only as good as the surface"
+            )
+    block["words"].append(
+        f"the card's pair X5 {point['X5']:.4f}, X6 {point['X6']:.4f}: " + block["card"]["rule"]
+    )
+    block["assumptions"] = assumptions + [
+        "the region is drawn over the Box–Behnken box, where the quadratic was fitted; outside "
+        "it the surface is an extrapolation",
+        f"{block['z']:g} is the normal 95 % quantile (the surface's residual has "
+        f"{model.residual_df_} df)",
+    ]
+    return block
+
+
 # -- the sequential (Gaussian-process) route ----------------------------------------------
 
 
@@ -610,6 +782,7 @@ def calibrate_repose(
             else opt["solution_curve"].to_dict(orient="records"),
         }
         if last == 3:
+            result["region"] = region_block(model, {**held, **srf["fixed"]}, result, campaign.log)
             return finish("optimize")
     else:
         seq = sequential_stage(campaign, ranges, base_held, target, batch_size=max(1, workers))
@@ -638,6 +811,11 @@ def calibrate_repose(
         if model is not None
         else "the range of each factor along the model's target level (the equivalent pairs)"
     )
+    result["calibrated"]["rule"] = card_rule(result)
+    if model is not None:
+        result["region"] = region_block(model, {**held, **srf["fixed"]}, result, campaign.log)
+        surface_runs = [r for r in campaign.log if r["stage"] == "surface"]
+        region_plot(result["region"], out_dir / "region.png", surface_runs)
     result["identified"] = _identified(result)
     result["equivalence"] = (
         "the angle of repose alone does not separate static from rolling friction: every pair "
@@ -816,7 +994,34 @@ def summary(result: dict) -> str:
     for note in result.get("identified", {}).get("notes", []):
         lines.append("  note: " + note)
     lines.append("  " + result["equivalence"])
+    if "region" in result:
+        lines.extend(region_summary(result["region"]))
+    else:
+        lines.append("  the card's pair: " + result["calibrated"]["rule"])
     return "\n".join(lines)
+
+
+def region_summary(block: dict) -> list[str]:
+    """The region's lines of the summary: extent, curve, band, profile, words."""
+    m = block["measured"]
+    held = ", ".join(f"{n} held at {v:g}" for n, v in block["held"].items())
+    lines = [
+        f"  region of (X5, X6) at {block['z']:g}·σ ({held}; measured {m['angle_deg']:g}°, "
+        f"sd {m['sd_deg']:.2f}° ({m['sd_source']}), n {m['n']}; pile-to-pile sd "
+        f"{block['pile_scatter']['sd_deg']:.2f}° over {block['pile_scatter']['df']} df):"
+    ]
+    lines.extend("    " + w for w in block["words"])
+    profile = block.get("profile")
+    if profile and profile["extent"]:
+        e = profile["extent"]
+        lines.append(
+            f"    with {', '.join(profile['free'])} free over the box: "
+            f"{profile['fraction_of_box']:.0%} of it, X5 {e['X5'][0]:.3g} to {e['X5'][1]:.3g}, "
+            f"X6 {e['X6'][0]:.3g} to {e['X6'][1]:.3g}"
+        )
+    for note in block["assumptions"]:
+        lines.append("    assumed: " + note)
+    return lines
 
 
 def stage_summary(result: dict, stage: str) -> str:
@@ -848,4 +1053,6 @@ def stage_summary(result: dict, stage: str) -> str:
         o = result["optimise"]
         values = ", ".join(f"{n} {v:.4f}" for n, v in o["values"].items())
         lines.append(f"  {values}: predicted {o['predicted_deg']:.2f}° ({o['note']})")
+        if "region" in result:
+            lines.extend(region_summary(result["region"]))
     return "\n".join(lines)
