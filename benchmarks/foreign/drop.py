@@ -88,10 +88,12 @@ class ForeignDropCase:
         return DropCase.expected_verdict.fget(self)
 
 
-# fixed-stiffness contact of the speed-dependent case: kn (N/m^1.5-like, as LIGGGHTS takes
-# it) and gamman chosen so that the apparent restitution is about 0.72 at 3 m/s, 0.78 at 1.5
-STIFF_KN = 2.0e5
-STIFF_GAMMAN = 3.0e2
+# fixed-stiffness contact of the speed-dependent case: kn 20 % above the Hertz spring the
+# dataset's moduli give (4/3 E* of potato on steel, 5.5e6 in LIGGGHTS's units) and a
+# damping constant gamman: the piece's apparent restitution 0.58 from 100 mm, 0.52 from
+# 450 mm, 0.49 from 1.1 m (with plain Hertz at e 0.9 it is 0.67, 0.66, 0.65)
+STIFF_KN = 6.6e6
+STIFF_GAMMAN = 4.0e4
 
 CASES = {
     c.id: c
@@ -229,7 +231,7 @@ atom_modify map array sort 0 0
 boundary f f f
 newton off
 communicate single vel yes
-region box block -0.6 0.6 -0.6 0.6 -0.05 {top:.4f} units box
+region box block -1.0 1.0 -1.0 1.0 -0.05 {top:.4f} units box
 create_box 2 box
 neighbor 0.002 bin
 neigh_modify delay 0
@@ -352,13 +354,8 @@ def run_drop(piece: Piece, turn: np.ndarray, height_m: float, e: float, case, fo
     t, zc, zl = (path[c].to_numpy() for c in ("t", "zc", "zl"))
     # a piece that rolls off the plate's edge leaves the box (and the camera's view)
     gone = np.flatnonzero((zc == 0.0) | ~np.isfinite(zl) | (np.abs(zl) > 10.0))
-    if len(gone):
-        raise LeftTheView(f"the piece left the plate at t = {t[gone[0]]:.3f} s")
-    return t, zc, zl, mass
-
-
-class LeftTheView(RuntimeError):
-    """The piece rolled off the plate (out of the box) before the track's end."""
+    end = int(gone[0]) if len(gone) else len(t)  # the camera's view ends there
+    return t[:end], zc[:end], zl[:end], mass
 
 
 # --------------------------------------------------------------------------- camera
@@ -420,25 +417,21 @@ def generate(case: ForeignDropCase, seed: int, out_dir: Path, report=print) -> t
         for i in range(len(heights)):
             # a drop whose piece barely rebounds (it landed on an edge and rocked) or rolls
             # out of view is done again, as a laboratory would
-            for _attempt in range(5):
+            for attempt in range(6):
+                if attempt == 5:
+                    raise RuntimeError(
+                        f"{case.id} seed {seed}: drop {i + 1} from {heights[i]:g} mm gave no "
+                        "whole first rebound in 5 attempts"
+                    )
                 turn = rotation(
                     case.face,
                     abs(rng.normal(0.0, case.tilt_sd_deg)),
                     rng.uniform(0, 2 * math.pi),
                     rng.uniform(0, 2 * math.pi),
                 )
-                try:
-                    t, zc, zl, mass = run_drop(
-                        piece,
-                        turn,
-                        float(true_h[i]),
-                        float(restitution[i]),
-                        case,
-                        work / f"d{i:03d}",
-                    )
-                except LeftTheView:
-                    redone += 1
-                    continue
+                t, zc, zl, mass = run_drop(
+                    piece, turn, float(true_h[i]), float(restitution[i]), case, work / f"d{i:03d}"
+                )
                 z = zl if case.tracked == "lowest" else zc
                 ft, fz = film(
                     t,
@@ -449,7 +442,12 @@ def generate(case: ForeignDropCase, seed: int, out_dir: Path, report=print) -> t
                     scale=case.truth.get("scale_factor", 1.0),
                     time_scale=case.truth.get("time_scale_factor", 1.0),
                 )
-                if first_rebound_mm(ft, fz) >= REDO_BELOW_MM:
+                # the first rebound's whole flight in view (and its second contact)
+                rebound = first_rebound_mm(ft, fz) if len(ft) > 8 else 0.0
+                flights = math.sqrt(2 * true_h[i] / GRAVITY) + 2 * math.sqrt(
+                    max(rebound, 0.0) / 1000.0 * 2 / GRAVITY
+                )
+                if rebound >= REDO_BELOW_MM and t[-1] >= flights + 0.05:
                     break
                 redone += 1
             tid = f"F{i + 1:03d}"
