@@ -145,6 +145,14 @@ def test_the_sequential_route_needs_fewer_runs_on_the_same_response(synthetic_ca
     assert synthetic_angle(result["confirm"]["point"]) == pytest.approx(26.7, abs=0.5)
     assert result["sequential"]["equivalent_pairs"]
     assert result["calibrated"]["rule"] == workflow.RULE_SEQUENTIAL
+    # the Gaussian process's region: its curve gives the target, the card's pair is in it
+    block = result["region"]
+    assert block["card"]["rule"] == workflow.RULE_SEQUENTIAL and block["card"]["inside_region"]
+    point = result["confirm"]["point"]
+    curve = [{**point, "X5": p["X5"], "X6": p["X6"]} for line in block["curve"] for p in line]
+    assert curve and all(synthetic_angle(p) == pytest.approx(26.7, abs=0.5) for p in curve)
+    assert 0 < block["fraction_of_box"] < 0.5
+    assert (tmp_path / "region.png").exists()
 
 
 def test_a_bad_factor_setting_is_one_line_and_exit_2():

@@ -358,7 +358,13 @@ def region_plot(block: dict, path: Path, runs: list[dict] | None = None) -> None
             ax.plot([p[x] for p in line], [p[y] for p in line], "C0--", lw=1, label=label)
             first = False
     if runs:
-        ax.plot([r[x] for r in runs], [r[y] for r in runs], "k.", ms=5, label="surface runs")
+        ax.plot(
+            [r[x] for r in runs],
+            [r[y] for r in runs],
+            "k.",
+            ms=5,
+            label="the model's runs (X5, X6)",
+        )
     card = block["card"]
     ax.plot(card[x], card[y], "r*", ms=14, label="the card's pair")
     ax.set_xlim(a1[0], a1[-1])

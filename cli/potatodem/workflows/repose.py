@@ -82,6 +82,7 @@ SEQUENTIAL_SEED = 2000
 SEQUENTIAL_START = 4  # initial runs of the sequential route (corners of a Latin square)
 SEQUENTIAL_MAX = 16
 SEQUENTIAL_TOLERANCE_DEG = 0.3
+SEQUENTIAL_OBJECTS = ("to_unit", "gp", "angles")  # what the route returns beside its JSON
 RESULT = "result.json"
 CARD = "material-card.liggghts"
 STAGES = ("screen", "ascend", "surface", "optimize", "confirm")
@@ -452,19 +453,90 @@ def pile_scatter(log: list[dict]) -> dict:
     }
 
 
-def region_block(model, held: dict[str, float], result: dict, log: list[dict]) -> dict:
-    """The likelihood region of (X5, X6) over the surface's box, its equivalence curve
-    and band, the combination the measured angle determines, the profile over the held
-    surface factors, and the card's pair with the rule that chose it.
+@dataclass
+class Surrogate:
+    """What the region needs of a fitted model of the angle over (X5, X6): ``predictor``
+    takes the held factors' values and gives a :data:`region.Predict` over (X5, X6)
+    pairs; ``box`` the (X5, X6) box it was fitted over; ``held`` the held factors' values
+    and ``held_box`` their (low, high) for the profile; ``residual_sd`` the model's noise
+    sd; ``notes`` what the region assumes of this model."""
 
-    ``held``: each surface factor other than X5 and X6 at the value the calibration holds
-    it. The measured angle's sd comes from the dataset; without one it is taken equal to
-    the simulated pile-to-pile sd (an assumption, said so in ``assumptions``).
-    """
+    predictor: Callable[[dict[str, float]], region.Predict]
+    box: dict[str, tuple[float, float]]
+    held: dict[str, float]
+    held_box: dict[str, tuple[float, float]]
+    residual_sd: float
+    notes: list[str]
+
+
+def surface_surrogate(model, held: dict[str, float]) -> Surrogate:
+    """The Box–Behnken quadratic as a surrogate, the surface factors other than X5 and X6
+    at ``held``; se_pred is its standard error of the mean prediction."""
     names = model.factor_names_
     levels = dict(model.factors)
-    box = {n: (levels[n][0], levels[n][2]) for n in CALIBRATED}
-    others = {n: float(held[n]) for n in names if n not in CALIBRATED}
+
+    def predictor(values: dict[str, float]):
+        def predict(pairs: np.ndarray):
+            rows = np.empty((len(pairs), len(names)))
+            for j, n in enumerate(names):
+                rows[:, j] = pairs[:, CALIBRATED.index(n)] if n in CALIBRATED else values[n]
+            return model.predict(rows), model.predict_se(rows)
+
+        return predict
+
+    others = [n for n in names if n not in CALIBRATED]
+    return Surrogate(
+        predictor,
+        {n: (levels[n][0], levels[n][2]) for n in CALIBRATED},
+        {n: float(held[n]) for n in others},
+        {n: (levels[n][0], levels[n][2]) for n in others},
+        float(model.std_dev_),
+        [
+            "the region is drawn over the Box–Behnken box, where the quadratic was fitted; "
+            "outside it the surface is an extrapolation",
+            f"{region.Z95:g} is the normal 95 % quantile (the surface's residual has "
+            f"{model.residual_df_} df)",
+        ],
+    )
+
+
+def gp_surrogate(gp, y: np.ndarray, ranges) -> Surrogate:
+    """The sequential route's Gaussian process over (X5, X6) as a surrogate; se_pred is its
+    latent sd (the predictive sd without the fitted pile noise)."""
+    lo = np.array([ranges[n][0] for n in CALIBRATED])
+    hi = np.array([ranges[n][1] for n in CALIBRATED])
+
+    def predictor(values: dict[str, float]):
+        def predict(pairs: np.ndarray):
+            return _gp_latent(gp, (np.asarray(pairs) - lo) / (hi - lo), y)
+
+        return predict
+
+    return Surrogate(
+        predictor,
+        {n: tuple(ranges[n]) for n in CALIBRATED},
+        {},
+        {},
+        math.sqrt(_gp_noise(gp, y)),
+        [
+            "the region is drawn over the factor ranges the Gaussian process was fitted "
+            "over; its latent sd (the predictive sd without the fitted pile noise) stands "
+            "for se_pred",
+            f"{region.Z95:g} is the normal 95 % quantile",
+        ],
+    )
+
+
+def region_block(surrogate: Surrogate, point: dict, result: dict, log: list[dict]) -> dict:
+    """The likelihood region of (X5, X6) over the surrogate's box, its equivalence curve
+    and band, the combination the measured angle determines at ``point`` (the card's pair),
+    the profile over the held factors, and the card's pair with the rule that chose it.
+
+    The measured angle's sd comes from the dataset; without one it is taken equal to the
+    simulated pile-to-pile sd of the replicate piles in ``log`` (an assumption, said so in
+    ``assumptions``).
+    """
+    box, others = surrogate.box, surrogate.held
     target = result["target"]
     scatter = pile_scatter(log)
     assumptions = []
@@ -478,23 +550,15 @@ def region_block(model, held: dict[str, float], result: dict, log: list[dict]) -
             "of replicate piles)"
         )
     else:
-        sd, sd_source = model.std_dev_, "assumed: the surface's residual sd"
+        sd, sd_source = surrogate.residual_sd, "assumed: the model's residual sd"
         assumptions.append(
             "the recording gives no sd of the measured angle and no pile was replicated: the "
-            f"laboratory's pile-to-pile sd is taken equal to the surface's residual sd ({sd:.2f}°)"
+            f"laboratory's pile-to-pile sd is taken equal to the model's residual sd ({sd:.2f}°)"
         )
     n_measured = int(target["n"])
+    predictor = surrogate.predictor
 
-    def predictor(values: dict[str, float]):
-        def predict(pairs: np.ndarray):
-            rows = np.empty((len(pairs), len(names)))
-            for j, n in enumerate(names):
-                rows[:, j] = pairs[:, CALIBRATED.index(n)] if n in CALIBRATED else values[n]
-            return model.predict(rows), model.predict_se(rows)
-
-        return predict
-
-    point = {n: float(result["optimise"]["values"][n]) for n in CALIBRATED}
+    point = {n: float(point[n]) for n in CALIBRATED}
     variance = sd**2 / n_measured
     block = region.likelihood_region(predictor(others), box, target["angle_deg"], variance, point)
     block["held"] = others
@@ -505,9 +569,10 @@ def region_block(model, held: dict[str, float], result: dict, log: list[dict]) -
         "n": n_measured,
     }
     block["pile_scatter"] = scatter
-    block["surface_residual_sd_deg"] = float(model.std_dev_)
+    block["model_residual_sd_deg"] = surrogate.residual_sd
+    levels = surrogate.held_box
     if others:  # the held factors free over their box: the region's union
-        axes = [np.linspace(levels[n][0], levels[n][2], PROFILE_POINTS) for n in others]
+        axes = [np.linspace(*levels[n], PROFILE_POINTS) for n in others]
         union = None
         for combo in itertools.product(*axes):
             values = dict(zip(others, combo, strict=True))
@@ -515,7 +580,7 @@ def region_block(model, held: dict[str, float], result: dict, log: list[dict]) -
             union = inside if union is None else union | inside
         grid = region.grid_points(box)
         block["profile"] = {
-            "free": {n: [levels[n][0], levels[n][2]] for n in others},
+            "free": {n: list(levels[n]) for n in others},
             "fraction_of_box": float(union.mean()),
             "extent": {
                 n: [float(grid[union, k].min()), float(grid[union, k].max())]
@@ -524,7 +589,7 @@ def region_block(model, held: dict[str, float], result: dict, log: list[dict]) -
             if union.any()
             else None,
             "note": "the pairs inside the band for some value of "
-            + ", ".join(f"{n} in [{levels[n][0]:g}, {levels[n][2]:g}]" for n in others)
+            + ", ".join(f"{n} in [{levels[n][0]:g}, {levels[n][1]:g}]" for n in others)
             + " (the held factors let free over the surface's box)",
         }
     z = (block["at_point"]["predicted_deg"] - target["angle_deg"]) / (
@@ -550,20 +615,15 @@ def region_block(model, held: dict[str, float], result: dict, log: list[dict]) -
         }
         if not block["confirmation_check"]["consistent"]:
             block["words"].append(
-                f"the confirmation piles ({conf['mean_deg']:.2f}°) miss the surface's prediction "
+                f"the confirmation piles ({conf['mean_deg']:.2f}°) miss the model's prediction "
                 f"at the card's pair ({block['at_point']['predicted_deg']:.2f}°) by more than "
-                f"{block['z']:g}·σ (σ {both:.2f}°): the surface is biased there, and the region "
-                "around it is only as good as the surface"
+                f"{block['z']:g}·σ (σ {both:.2f}°): the model is biased there, and the region "
+                "around it is only as good as the model"
             )
     block["words"].append(
         f"the card's pair X5 {point['X5']:.4f}, X6 {point['X6']:.4f}: " + block["card"]["rule"]
     )
-    block["assumptions"] = assumptions + [
-        "the region is drawn over the Box–Behnken box, where the quadratic was fitted; outside "
-        "it the surface is an extrapolation",
-        f"{block['z']:g} is the normal 95 % quantile (the surface's residual has "
-        f"{model.residual_df_} df)",
-    ]
+    block["assumptions"] = assumptions + surrogate.notes
     return block
 
 
@@ -582,6 +642,18 @@ def _gp(X: np.ndarray, y: np.ndarray):
     with warnings.catch_warnings():  # a noise level at its bound is a fit, not a failure
         warnings.simplefilter("ignore", ConvergenceWarning)
         return gp.fit(X, y)
+
+
+def _gp_noise(gp, y: np.ndarray) -> float:
+    """The fitted pile-noise variance of ``gp`` (deg²): its white-noise level in the units
+    of ``y`` (the fit normalises the response)."""
+    return float(np.exp(gp.kernel_.k2.theta[0])) * float(np.std(y)) ** 2 if len(y) > 1 else 0.0
+
+
+def _gp_latent(gp, unit: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mean and the latent sd (without the pile noise) of ``gp`` at unit-square points."""
+    mean, sd = gp.predict(unit, return_std=True)
+    return mean, np.sqrt(np.maximum(sd**2 - _gp_noise(gp, y), 0.0))
 
 
 BATCH_SPACING = 0.15  # of the unit square, between the runs of one batch
@@ -636,9 +708,7 @@ def sequential_stage(
     history, stable = [], 0
     while True:
         gp = _gp(X, y)
-        mean, sd = gp.predict(grid, return_std=True)
-        noise = float(np.exp(gp.kernel_.k2.theta[0])) * float(np.std(y)) ** 2 if len(y) > 1 else 0
-        latent = np.sqrt(np.maximum(sd**2 - noise, 0.0))
+        mean, latent = _gp_latent(gp, grid, y)
         on_level = np.abs(mean - target)
         near = on_level <= max(tolerance_deg, float(np.quantile(on_level, 0.02)))
         candidates = np.where(near)[0]
@@ -674,6 +744,8 @@ def sequential_stage(
         "kernel": str(gp.kernel_),
         "equivalent_pairs": [{n: p[n] for n in names} for p in level],
         "to_unit": to_unit,
+        "gp": gp,
+        "angles": y,
     }
 
 
@@ -782,13 +854,14 @@ def calibrate_repose(
             else opt["solution_curve"].to_dict(orient="records"),
         }
         if last == 3:
-            result["region"] = region_block(model, {**held, **srf["fixed"]}, result, campaign.log)
+            surrogate = surface_surrogate(model, {**held, **srf["fixed"]})
+            result["region"] = region_block(surrogate, opt["values"], result, campaign.log)
             return finish("optimize")
     else:
         seq = sequential_stage(campaign, ranges, base_held, target, batch_size=max(1, workers))
         point = seq["point"]
         model = None
-        result["sequential"] = {k: v for k, v in seq.items() if k != "to_unit"}
+        result["sequential"] = {k: v for k, v in seq.items() if k not in SEQUENTIAL_OBJECTS}
     conf = confirm_stage(campaign, point, n_confirm, target)
     result["confirm"] = conf
     if model is not None:
@@ -813,9 +886,12 @@ def calibrate_repose(
     )
     result["calibrated"]["rule"] = card_rule(result)
     if model is not None:
-        result["region"] = region_block(model, {**held, **srf["fixed"]}, result, campaign.log)
-        surface_runs = [r for r in campaign.log if r["stage"] == "surface"]
-        region_plot(result["region"], out_dir / "region.png", surface_runs)
+        surrogate = surface_surrogate(model, {**held, **srf["fixed"]})
+    else:
+        surrogate = gp_surrogate(seq["gp"], seq["angles"], ranges)
+    result["region"] = region_block(surrogate, point, result, campaign.log)
+    model_runs = [r for r in campaign.log if r["stage"] in ("surface", "sequential")]
+    region_plot(result["region"], out_dir / "region.png", model_runs)
     result["identified"] = _identified(result)
     result["equivalence"] = (
         "the angle of repose alone does not separate static from rolling friction: every pair "
@@ -1004,9 +1080,9 @@ def summary(result: dict) -> str:
 def region_summary(block: dict) -> list[str]:
     """The region's lines of the summary: extent, curve, band, profile, words."""
     m = block["measured"]
-    held = ", ".join(f"{n} held at {v:g}" for n, v in block["held"].items())
+    held = "".join(f"{n} held at {v:g}; " for n, v in block["held"].items())
     lines = [
-        f"  region of (X5, X6) at {block['z']:g}·σ ({held}; measured {m['angle_deg']:g}°, "
+        f"  region of (X5, X6) at {block['z']:g}·σ ({held}measured {m['angle_deg']:g}°, "
         f"sd {m['sd_deg']:.2f}° ({m['sd_source']}), n {m['n']}; pile-to-pile sd "
         f"{block['pile_scatter']['sd_deg']:.2f}° over {block['pile_scatter']['df']} df):"
     ]
