@@ -618,7 +618,9 @@ def test_a_campaign_killed_again_and_again_redoes_only_unfinished_runs(tmp_path,
             and len(finished_runs(runs)) <= len(finished)
         ):
             time.sleep(0.01)
-        time.sleep(rng.uniform(0.0, 0.6))
+        # (a short while: a smoke run takes a few tenths of a second, and three kills must
+        # leave runs unfinished for the resumed command to do)
+        time.sleep(rng.uniform(0.0, 0.15))
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)  # the command only: its LIGGGHTS must follow
             kills += 1
