@@ -253,12 +253,17 @@ class Executor:
         from distributed import wait
 
         remaining = set(futures)
+        checked = time.monotonic()
         while remaining:
             try:
                 done, _ = wait(list(remaining), timeout=WATCH_S, return_when="FIRST_COMPLETED")
             except (TimeoutError, asyncio.TimeoutError):
+                done = set()
+            if not done or time.monotonic() - checked >= WATCH_S:
+                # also while runs finish: workers the cluster started in place of cancelled
+                # jobs would otherwise carry the campaign on unseen
                 self._watch.check(self._client)
-                continue
+                checked = time.monotonic()
             remaining -= done
             yield from done
 
@@ -468,6 +473,9 @@ def queue_states(cluster: str, job_ids: Sequence[str]) -> dict[str, str] | None:
     return states
 
 
+WORKED_POLL_S = 3.0  # how often the jobs that ran workers are asked after, while they run
+
+
 class JobWatch:
     """The batch jobs of a cluster while a campaign waits on them.
 
@@ -483,6 +491,11 @@ class JobWatch:
         self.timeout = cfg.start_timeout or DEFAULT_START_TIMEOUT_S
         self.since = time.monotonic()
         self.seen = False  # a worker connected once
+        # the jobs that ran workers: the cluster may submit others in their place when
+        # they are cancelled, which must not hide that they ended (asked every few seconds
+        # while workers run, not to load the scheduler)
+        self.worked: set[str] = set()
+        self.asked = 0.0
 
     def started_line(self) -> str:
         cfg, kind = self.cfg, self.cfg.cluster.upper()
@@ -511,12 +524,23 @@ class JobWatch:
         refusals = getattr(self.cluster, "potatodem_refusals", [])
         if refusals:
             raise JobsFailed(refusal_message(self.cfg, refusals[0]))
+        kept = "the finished runs are kept: run the command again for the rest"
         if client.nthreads():
             self.seen, self.since = True, time.monotonic()
+            self.worked.update(self.job_ids())
+            if self.since - self.asked < WORKED_POLL_S:
+                return
+        if self.worked and time.monotonic() - self.asked >= WORKED_POLL_S:
+            self.asked = time.monotonic()
+            if queue_states(self.cfg.cluster, sorted(self.worked)) == {}:
+                raise JobsFailed(
+                    "every batch job of the Dask workers ended (cancelled, out of wall time "
+                    f"or its node lost) before the campaign did; {kept}"
+                )
+        if client.nthreads():
             return
         ids = self.job_ids()
         states = queue_states(self.cfg.cluster, ids)
-        kept = "the finished runs are kept: run the command again for the rest"
         if ids and states == {}:
             if self.seen:
                 raise JobsFailed(
