@@ -232,7 +232,7 @@ class Executor:
         try:
             for future in self._finishing(futures, dask_as_completed):
                 try:
-                    value = future.result()
+                    value = self._result(future)
                 except (KilledWorker, FutureCancelledError) as exc:
                     value = TaskLost(
                         f"the Dask worker running it died or lost it ({type(exc).__name__}: "
@@ -241,6 +241,21 @@ class Executor:
                 yield index[future.key], value
         finally:
             client.cancel([f for f in futures if not f.done()])
+
+    def _result(self, future):
+        """A finished future's value. On a batch cluster it is fetched in steps of
+        :data:`WATCH_S` with the jobs watched between them: a worker that died after the
+        task finished, before its value was fetched, sends the task back to the queue, and
+        a fetch without a limit would wait for a worker that may never come."""
+        if self._watch is None:
+            return future.result()
+        import asyncio
+
+        while True:
+            try:
+                return future.result(timeout=WATCH_S)
+            except (TimeoutError, asyncio.TimeoutError):
+                self._watch.check(self._client)
 
     def _finishing(self, futures, as_completed):
         """The futures as they finish; on a batch cluster its jobs are watched meanwhile (see
