@@ -306,7 +306,7 @@ class Problem:
         trials, components), from the model-form covariance."""
         cov, _ = self._discrepancy_cells()
         vals, vecs = np.linalg.eigh(cov)
-        keep = vals > vals.max() * 1e-12 if vals.size and vals.max() > 0 else vals > np.inf
+        keep = vals > max(float(vals.max(initial=0.0)), 0.0) * 1e-12  # its rank: the variants'
         factor = vecs[:, keep] * np.sqrt(vals[keep])
         draws = self.rng.standard_normal((count, factor.shape[1])) @ factor.T
         n = len(self.column("height_m"))
