@@ -236,16 +236,21 @@ class DropRig:
         label: str | None = None,
         face: str | None = None,
         tilt: float | None = None,
+        variant: tuple | None = None,
     ):
+        """One drop of the recorded specimen, or of a model-form ``variant`` (clump,
+        geometry, card: :meth:`model_form_variants`) landing on the primary face."""
         face = face or self.primary
         tilt = self.tilt_deg if tilt is None else tilt
+        clump, shape = self.poses[face, tilt]
         card, stiffness = self.card, None
+        if variant is not None:
+            clump, shape, card = variant
         if model is BASE:
             card = card.with_pair("restitution", "potato", "steel", float(theta))
         else:
             stiffness = stiffness_constants(card, theta)
         specimen = self.specimens[face]
-        clump, shape = self.poses[face, tilt]
         tag = "" if face == self.primary and face == "skin" else f", {face} down"
         tag += f", tilt {tilt:+.1f}°" if tilt else ""
         return drop.drop_spec(
@@ -385,21 +390,11 @@ class DropRig:
         baseline, observable by observable, through the recordings' extraction."""
         heights = np.array(sorted({round(float(h), 6) for h in heights_m}))
         variants = self.model_form_variants()
-        locked = self.specimens[self.primary].rotation == "locked"
         specs = [self.spec(BASE, theta, h) for h in heights]
-        for name, clump, shape, card in variants:
-            card = card.with_pair("restitution", "potato", "steel", float(theta))
+        for name, *variant in variants:
+            label = f"{BASE.describe(theta)}, {name}"
             specs += [
-                drop.drop_spec(
-                    card,
-                    clump,
-                    float(h),
-                    self.preset,
-                    label=f"drop {h * 1000:.0f} mm, {BASE.describe(theta)}, {name}",
-                    geometry_=shape,
-                    bounces=BOUNCES,
-                    rotation_locked=locked,
-                )
+                self.spec(BASE, theta, h, f"drop {h * 1000:.0f} mm, {label}", variant=variant)
                 for h in heights
             ]
         outcomes = self.run(specs)
