@@ -235,6 +235,7 @@ def read_recording(path: Path, test: str, template: bool = False, optional_colum
     )
     has_mean = any(name.endswith(MEAN_SUFFIX) for name in header)
     row_lines = tuple(line_number for line_number, _ in rows)
+    _check_declared_columns(path, test, header, header_line)
     _check_physics(path, test, table, row_lines)
     return Recording(
         test=test,
@@ -245,6 +246,26 @@ def read_recording(path: Path, test: str, template: bool = False, optional_colum
         header_line=header_line,
         row_lines=row_lines,
     )
+
+
+def _check_declared_columns(path: Path, test: str, header: list[str], line: int) -> None:
+    """Refuse a column the test does not read, where the test declares its columns
+    (:data:`schema.RECORDING_COLUMNS`): nothing a recording holds is silently left out."""
+    declared = schema.RECORDING_COLUMNS.get(test)
+    if declared is None:
+        return
+    allowed = {"n"}
+    for base in declared:
+        allowed |= {base, base + MEAN_SUFFIX, base + SD_SUFFIX}
+    for name in header:
+        if name not in allowed:
+            raise DatasetError(
+                path,
+                f"the {test} test reads no such column (its columns: "
+                f"{', '.join(declared)}, each bare or as _mean and _sd, and n)",
+                line,
+                name,
+            )
 
 
 HEIGHT_SUFFIX = "_height_mm"  # above the plate: > 0 (a rebound may be 0)

@@ -337,11 +337,21 @@ def pareto_plot(effects, path: Path) -> None:
     _save(fig, path)
 
 
-def region_plot(block: dict, path: Path, runs: list[dict] | None = None) -> None:
-    """The likelihood region of two factors (shaded), the equivalence curve (solid), the
-    band's edges (dashed), the card's pair (star) and, when given, the runs' pairs.
+def _columns(joint: dict) -> list[str]:
+    """The recording's names of the joint block's heap measures."""
+    measured = joint.get("measured", {})
+    return [measured.get(r, {}).get("column", r) for r in joint["responses"][1:]]
 
-    ``block``: a ``region`` block of a repose result (:mod:`potatodem.fitting.region`).
+
+def region_plot(
+    block: dict, path: Path, runs: list[dict] | None = None, joint: dict | None = None
+) -> None:
+    """The likelihood region of two factors (shaded), the equivalence curve (solid), the
+    band's edges (dashed), the card's pair (star) and, when given, the runs' pairs and the
+    joint region of the angle with the heap's measures (hatched, outlined).
+
+    ``block``: a ``region`` block of a repose result (:mod:`potatodem.fitting.region`);
+    ``joint``: its ``joint`` block (:func:`potatodem.fitting.region.joint_region`).
     """
     x, y = block["factors"]
     a1, a2 = np.asarray(block["grid"][x]), np.asarray(block["grid"][y])
@@ -365,6 +375,12 @@ def region_plot(block: dict, path: Path, runs: list[dict] | None = None) -> None
             ms=5,
             label="the model's runs (X5, X6)",
         )
+    if joint:
+        j1, j2 = np.asarray(joint["grid"][x]), np.asarray(joint["grid"][y])
+        both = np.array([[c == "1" for c in row] for row in joint["grid"]["inside_rows"]])
+        ax.contourf(j1, j2, both.astype(float), levels=[0.5, 1.5], colors=["none"], hatches=["//"])
+        ax.contour(j1, j2, both.astype(float), levels=[0.5], colors=["C3"], linewidths=1.5)
+        ax.plot([], [], "C3-", lw=1.5, label="with " + ", ".join(_columns(joint)) + " (95 %)")
     card = block["card"]
     ax.plot(card[x], card[y], "r*", ms=14, label="the card's pair")
     ax.set_xlim(a1[0], a1[-1])

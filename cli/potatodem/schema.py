@@ -1191,6 +1191,22 @@ KEYS: tuple[Key, ...] = (
     ),
 )
 
+# The value columns a test's recording may hold, where the test declares them (any other
+# column of that recording is refused): observable -> meaning. Each is written bare (a row
+# per pile) or as ``_mean`` with ``_sd`` (a row of means), beside ``n``.
+RECORDING_COLUMNS: dict[str, dict[str, str]] = {
+    "repose": {
+        "angle_of_repose_deg": "the heap's angle of repose (required)",
+        "collapse_time_s": "seconds from the cylinder's start until the heap's top has fallen "
+        "half the way from the filled column's top to the heap's final height (the pile "
+        "camera's frames); with the angle it fixes the tuber-tuber static friction",
+        "heap_height_mm": "the final heap's height above the plate (its top, one standing "
+        "tuber left out)",
+        "runout_mm": "distance from the cylinder's axis to the farthest tubers (the farthest "
+        "one in a hundred, the odd stray left out)",
+    },
+}
+
 # Columns of the optional per-trial files (required, optional), for the reference.
 TRIAL_FILES: dict[str, tuple[tuple[str, ...], tuple[str, ...], str]] = {
     "tests.drop.trials": (
@@ -1384,6 +1400,17 @@ def markdown_reference() -> str:
         lines.append(
             f"| `{name}` | {', '.join(required)} | {', '.join(optional) or '—'} | {what} |"
         )
+    lines += [
+        "",
+        "Value columns of the recordings that declare them (any other column is refused; each "
+        "bare, a row per trial, or as `_mean` with `_sd`, beside `n`):",
+        "",
+        "| recording | column | meaning |",
+        "|---|---|---|",
+    ]
+    for test, columns in RECORDING_COLUMNS.items():
+        for column, meaning in columns.items():
+            lines.append(f"| `tests.{test}.recording` | `{column}` | {meaning} |")
     return "\n".join(lines) + "\n"
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy import stats
@@ -165,4 +166,76 @@ def pile_angle(
         "flank_fraction": list(flank),
         "cell_m": cell_m,
         "arc_deg": list(arc_deg),
+    }
+
+
+# what a final pile gives beside its angle, each a quantity a laboratory can record on its
+# heap (name -> unit): the second bulk observables' candidates
+SHAPE_OBSERVABLES = {
+    "angle_deg": "deg",
+    "height_mm": "mm",
+    "base_radius_mm": "mm",
+    "r50_mm": "mm",
+    "r90_mm": "mm",
+    "runout_mm": "mm",
+    "rest_time_s": "s",
+    "collapse_s": "s",
+}
+RUNOUT_QUANTILE = 0.99  # of the tubers' distances from the axis: the farthest one in a hundred
+
+
+def collapse_time(observables: dict, run_dir) -> float:
+    """Seconds from the lift's start until the heap's top has fallen half the way from the
+    filled column's top to the final heap's height (``pile_height_m``), from the run's
+    records of the top during the lift and the final settle (``lift.txt``,
+    ``settle_pile.txt``, a line each 553 steps); NaN when the top never falls that far."""
+    import pandas as pd
+
+    run_dir = Path(run_dir)
+    frames = [
+        pd.read_csv(run_dir / name, sep=" ")[["t_s", "top_m"]]
+        for name in ("lift.txt", "settle_pile.txt")
+        if (run_dir / name).is_file()
+    ]
+    if not frames:
+        return float("nan")
+    top = pd.concat(frames)
+    t = top["t_s"].to_numpy() - float(observables["times_s"]["lift_start"])
+    z = top["top_m"].to_numpy()
+    final = float(observables["angle"].get("pile_height_m", float("nan")))
+    level = z[0] - 0.5 * (z[0] - final)
+    below = np.flatnonzero(z <= level)
+    return float(t[below[0]]) if len(below) else float("nan")
+
+
+def pile_shape(observables: dict, run_dir=None) -> dict:
+    """The heap's measures from a repose run's observables (:func:`~potatodem.experiments.
+    repose.extract`), in laboratory units:
+
+    - ``height_mm``: the pile's height (the height map's top quantile, as for the angle);
+    - ``base_radius_mm``: where the flank's line meets the plate, the sectors' mean;
+    - ``r50_mm``, ``r90_mm``: the radii about the axis holding half and nine tenths of the
+      tubers' centres;
+    - ``runout_mm``: the :data:`RUNOUT_QUANTILE` quantile of those distances (the farthest
+      tubers, less the odd one that rolled off);
+    - ``rest_time_s``: from the cylinder leaving the heap to every sphere below the rest
+      speed;
+    - ``collapse_s``: :func:`collapse_time` (needs the run's folder, ``run_dir``; NaN
+      without it).
+    """
+    angle = observables["angle"]
+    xcm = np.asarray(observables["xcm_m"], dtype=float)
+    r = np.hypot(xcm[:, 0], xcm[:, 1])
+    fits = angle.get("sector_fits") or []
+    base = [-f["intercept_m"] / f["slope"] for f in fits if f["slope"] < 0]
+    times = observables["times_s"]
+    return {
+        "angle_deg": float(observables["angle_deg"]),
+        "height_mm": 1e3 * float(angle.get("pile_height_m", float("nan"))),
+        "base_radius_mm": 1e3 * float(np.mean(base)) if base else float("nan"),
+        "r50_mm": 1e3 * float(np.quantile(r, 0.5)),
+        "r90_mm": 1e3 * float(np.quantile(r, 0.9)),
+        "runout_mm": 1e3 * float(np.quantile(r, RUNOUT_QUANTILE)),
+        "rest_time_s": float(times["pile_settled"] - times["lifted"]),
+        "collapse_s": float("nan") if run_dir is None else collapse_time(observables, run_dir),
     }

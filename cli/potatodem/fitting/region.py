@@ -275,3 +275,128 @@ def region_words(region: dict) -> list[str]:
     else:
         words.append("no pair of the box comes within the band: the region is empty")
     return words
+
+
+# -- several recorded responses together ------------------------------------------------
+
+CHI2_2DOF_95 = 5.991  # chi-square quantile, 2 dof, 95 %: the joint region of the pair
+CHI2_1DOF_95 = 3.841  # 1 dof, 95 %: each factor's profile interval
+UNDETERMINED_FRACTION = 0.9  # an interval spanning this much of its box determines nothing
+
+
+def joint_region(
+    predicts: Mapping[str, Predict],
+    targets: Mapping[str, tuple[float, float]],
+    box: Mapping[str, tuple[float, float]],
+    n_grid: int = GRID,
+) -> dict:
+    """The pairs of the box consistent with several recorded responses at once.
+
+    ``predicts``: per response, the fitted model's mean prediction and its standard error
+    over (N, 2) natural values; ``targets``: per response, (measured mean, variance of that
+    mean). The responses are taken as independent; each point's misfit is
+
+        chi²(x) = Σ_k (predicted_k(x) − measured_k)² / (se_pred_k(x)² + var_k)
+
+    The joint 95 % region is chi²(x) − min chi² ≤ 5.99 (2 dof, likelihood ratio); each
+    factor's 95 % interval is where its profile (chi² minimised over the other factor)
+    lies within 3.84 of the minimum. An interval that spans at least 90 % of its box is
+    said to be not determined. ``consistent`` says whether the best pair reproduces every
+    response within its 95 % band (chi² at the best pair ≤ the 95 % quantile with one dof
+    per response beyond the two fitted). Returns a JSON-ready dict with ``words``.
+    """
+    names = list(box)
+    if len(names) != 2:
+        raise PotatodemError(f"the region is drawn over two factors, not {len(names)}")
+    if set(predicts) != set(targets) or not predicts:
+        raise PotatodemError("every response needs its model and its measured value")
+    a1, a2 = grid_axes(box, n_grid)
+    shape = (len(a2), len(a1))
+    grid = grid_points(box, n_grid)
+    chi2 = np.zeros(len(grid))
+    per = {}
+    for name, predict in predicts.items():
+        target, var = targets[name]
+        if not var >= 0:
+            raise PotatodemError(f"the variance of {name}'s measured mean must be 0 or more")
+        z = z_scores(predict, grid, float(target), float(var))
+        per[name] = z
+        chi2 = chi2 + z**2
+    best = int(np.nanargmin(chi2))
+    delta = (chi2 - chi2[best]).reshape(shape)
+    inside = delta <= CHI2_2DOF_95
+    intervals = {}
+    for k, n in enumerate(names):
+        axis = a1 if k == 0 else a2
+        profile = np.nanmin(delta, axis=0 if k == 0 else 1)  # over the other factor
+        within = axis[profile <= CHI2_1DOF_95]
+        low, high = float(within.min()), float(within.max())
+        width = float(box[n][1]) - float(box[n][0])
+        fraction = (high - low) / width if width > 0 else 1.0
+        intervals[n] = {
+            "interval": [low, high],
+            "fraction_of_range": fraction,
+            "determined": bool(fraction < UNDETERMINED_FRACTION),
+            "at_box_edge": bool(
+                low <= float(box[n][0]) + 1e-12 or high >= float(box[n][1]) - 1e-12
+            ),
+        }
+    extra = len(predicts) - 2
+    from scipy import stats
+
+    limit = float(stats.chi2.ppf(0.95, max(extra, 1)))
+    out = {
+        "factors": names,
+        "responses": list(predicts),
+        "box": {n: list(map(float, box[n])) for n in names},
+        "targets": {n: {"mean": float(t[0]), "variance": float(t[1])} for n, t in targets.items()},
+        "rule": (
+            "chi² = Σ (predicted − measured)² / (se_pred² + sd² / n) over the recorded "
+            f"responses, taken independent; the pair's region chi² − min ≤ {CHI2_2DOF_95:g} "
+            f"(2 dof, 95 %), each factor's interval its profile within {CHI2_1DOF_95:g}"
+        ),
+        "grid": {
+            names[0]: a1.tolist(),
+            names[1]: a2.tolist(),
+            "inside_rows": ["".join(map(str, row)) for row in inside.astype(int)],
+        },
+        "fraction_of_box": float(inside.mean()),
+        "best": {
+            **{n: float(grid[best, k]) for k, n in enumerate(names)},
+            "chi2": float(chi2[best]),
+            "z": {n: float(per[n][best]) for n in predicts},
+        },
+        "consistent": bool(chi2[best] <= limit),
+        "consistency_limit": limit,
+        "intervals": intervals,
+    }
+    out["words"] = joint_words(out)
+    return out
+
+
+def joint_words(joint: dict) -> list[str]:
+    """What the recorded responses together determine, in a few sentences."""
+    names, words = joint["factors"], []
+    responses = " and ".join(joint["responses"])
+    for n in names:
+        iv = joint["intervals"][n]
+        low, high = iv["interval"]
+        if iv["determined"]:
+            words.append(
+                f"{responses} together determine {n} to [{low:.3g}, {high:.3g}] (95 %, "
+                f"{iv['fraction_of_range']:.0%} of its box)"
+                + (": the interval reaches the box's edge" if iv["at_box_edge"] else "")
+            )
+        else:
+            words.append(
+                f"{responses} together do not determine {n}: its 95 % interval "
+                f"[{low:.3g}, {high:.3g}] spans {iv['fraction_of_range']:.0%} of its box"
+            )
+    best = joint["best"]
+    if not joint["consistent"]:
+        words.append(
+            f"no pair of the box reproduces every recorded response (chi² {best['chi2']:.1f} "
+            f"at the best pair, above {joint['consistency_limit']:.2f}): the model and the "
+            "recordings disagree, and the region is only as good as the model"
+        )
+    return words

@@ -151,6 +151,7 @@ def repose_section(ctx: Context, sec: Section, loaded: Loaded) -> None:
     sec.text(data.get("equivalence"), "Equivalence")
     sec.text(cal.get("rule"), "The rule that picked the card's pair")
     _repose_region(sec, as_dict(data.get("region")))
+    _repose_joint(sec, as_dict(data.get("joint")))
     sec.text(as_dict(data.get("scale")).get("words"), "The rig's scale against the study's")
     runs = as_dict(data.get("runs"))
     if runs:
@@ -205,6 +206,48 @@ def _repose_region(sec: Section, block: dict) -> None:
         ],
         "Likelihood region of (X5, X6)",
     )
+    sec.text("\n".join(w for w in as_list(block.get("words")) if isinstance(w, str)), "In words")
+
+
+def _repose_joint(sec: Section, block: dict) -> None:
+    """The angle with the heap's recorded measures: what each measured, each factor's
+    interval with the share of its box, the best pair and whether it fits them all."""
+    if not block:
+        return
+    rows = []
+    for name, rec in as_dict(block.get("measured")).items():
+        rec = as_dict(rec)
+        rows.append(
+            [
+                as_text(rec.get("column")) or name,
+                f"{num(rec.get('mean'))} {as_text(rec.get('unit'))}",
+                num(rec.get("sd", rec.get("sd_deg"))),
+                num(rec.get("n")),
+                num(dig(block, "best", "z", name)),
+            ]
+        )
+    sec.table(
+        ["recorded", "mean", "sd", "n", "z at the best pair"],
+        rows,
+        "The angle with the heap's measures",
+        note=as_text(block.get("rule")),
+    )
+    facts = []
+    for name, iv in as_dict(block.get("intervals")).items():
+        iv = as_dict(iv)
+        share = iv.get("fraction_of_range")
+        facts.append(
+            (
+                f"{name} (95 %)",
+                interval(iv.get("interval"))
+                + (f", {share:.0%} of its box" if is_number(share) else "")
+                + ("" if iv.get("determined", True) else ": not determined"),
+            )
+        )
+    best = as_dict(block.get("best"))
+    facts.append(("best pair", f"X5 {fixed(best.get('X5'))}, X6 {fixed(best.get('X6'))}"))
+    facts.append(("every measure reproduced", "yes" if block.get("consistent") else "no"))
+    sec.facts(facts, "Determined together")
     sec.text("\n".join(w for w in as_list(block.get("words")) if isinstance(w, str)), "In words")
 
 

@@ -51,8 +51,9 @@ from scipy import stats
 
 from potatodem import __version__, engine
 from potatodem.campaign import RunStore, execute, write_json_atomic, write_text_atomic
-from potatodem.errors import PotatodemError
+from potatodem.errors import DatasetError, PotatodemError
 from potatodem.experiments import repose
+from potatodem.experiments.repose_angle import pile_shape
 from potatodem.fitting import doe, region
 from potatodem.materials import MaterialCard, card_from_dataset, check_range, surface_of_test
 from potatodem.plots import pareto_plot, region_plot
@@ -181,16 +182,67 @@ def factor_ranges(dataset) -> dict[str, tuple[float, float]]:
     return ranges
 
 
+# the heap's recorded measures beside the angle (the recording's column -> the pile's
+# field, :func:`potatodem.experiments.repose_angle.pile_shape`), used with the angle
+HEAP_RESPONSES = {
+    "collapse_time_s": ("collapse_s", "s"),
+    "heap_height_mm": ("height_mm", "mm"),
+    "runout_mm": ("runout_mm", "mm"),
+}
+ANGLE_COLUMN = "angle_of_repose_deg"
+
+
+def _recorded(dataset, column: str) -> tuple[float, float | None, int]:
+    """Mean, sd (None when not recorded) and count of one column of the repose recording,
+    a row of means or a row per pile."""
+    recording = dataset.recording("repose")
+    table = recording.summary([], [column])
+    if len(table) != 1:
+        raise DatasetError(
+            recording.path,
+            f"the repose recording holds {len(table)} rows of means: give one (the heap's "
+            "means over its piles) or a row per pile",
+            recording.row_lines[1] if len(recording.row_lines) > 1 else None,
+            column + "_mean",
+        )
+    row = table.iloc[0]
+    mean = row[column + "_mean"]
+    if pd.isna(mean):
+        raise DatasetError(recording.path, "no value", recording.row_lines[0], column)
+    sd = row[column + "_sd"]
+    sd = None if pd.isna(sd) else float(sd)
+    n = int(row["n"]) if not pd.isna(row["n"]) else 1
+    return float(mean), sd, n
+
+
 def measured_angle(dataset) -> tuple[float, float | None, int]:
     """Mean, sd (None when the recording has none) and count of the measured angle."""
-    table = dataset.recording("repose").table
-    row = table.iloc[0]
-    mean = float(row["angle_of_repose_deg_mean"])
-    sd = row.get("angle_of_repose_deg_sd")
-    sd = None if sd is None or pd.isna(sd) else float(sd)
-    n = int(row["n"]) if "n" in row and not pd.isna(row["n"]) else 1
+    mean, sd, n = _recorded(dataset, ANGLE_COLUMN)
     check_range("measured angle of repose (deg)", mean, 0.0, 90.0, open_low=True)
     return mean, sd, n
+
+
+def measured_heap(dataset) -> dict[str, dict]:
+    """The heap's measures the recording holds beside the angle: per pile field, its
+    column, unit, mean, sd and n. A measure without an sd is refused: without it the
+    joint region has no width to give it."""
+    recording = dataset.recording("repose")
+    columns = set(recording.table.columns)
+    out = {}
+    for column, (field_name, unit) in HEAP_RESPONSES.items():
+        if not {column, column + "_mean"} & columns:
+            continue
+        mean, sd, n = _recorded(dataset, column)
+        if sd is None or not sd > 0:
+            raise DatasetError(
+                recording.path,
+                f"{column} needs its sd over the piles (a positive {column}_sd, or a row per "
+                "pile) to be weighed beside the angle",
+                recording.row_lines[0],
+                column + ("_sd" if column + "_sd" in columns else ""),
+            )
+        out[field_name] = {"column": column, "unit": unit, "mean": mean, "sd": sd, "n": n}
+    return out
 
 
 def base_values(dataset, results_dir: Path | None) -> tuple[dict[str, float], dict[str, str]]:
@@ -322,8 +374,17 @@ class ReposeCampaign:
                     f"repose {stage}: no angle from run {o.run_dir.name} "
                     f"({obs['angle'].get('error', 'no flank')})"
                 )
+            shape = pile_shape(obs, o.run_dir)
+            heap = {f: shape[f] for f, _ in HEAP_RESPONSES.values()}
             self.log.append(
-                {"stage": stage, **point, "seed": seed, "angle_deg": angle, "run": o.run_dir.name}
+                {
+                    "stage": stage,
+                    **point,
+                    "seed": seed,
+                    "angle_deg": angle,
+                    **heap,
+                    "run": o.run_dir.name,
+                }
             )
             out.append(angle)
         return np.array(out)
@@ -425,7 +486,9 @@ def surface_stage(campaign: ReposeCampaign, levels, base, seed0: int = 200) -> d
     return {"design": design.assign(angle_deg=angles), "model": model, "fixed": fixed}
 
 
-def all_piles_surface(log: list[dict], levels, fixed: dict[str, float]) -> tuple:
+def all_piles_surface(
+    log: list[dict], levels, fixed: dict[str, float], response: str = "angle_deg"
+) -> tuple:
     """The quadratic refitted to every pile of ``log`` inside the surface's box (the other
     factors at ``fixed``): the Box–Behnken piles, the ascent steps that fall in the box and
     the confirmation piles, each pile a replicate observation of its point. Returns the
@@ -440,7 +503,8 @@ def all_piles_surface(log: list[dict], levels, fixed: dict[str, float]) -> tuple
         if inside:
             rows.append(row)
     frame = pd.DataFrame(rows)
-    model = doe.QuadraticRSM(factors=levels).fit(frame[names], frame["angle_deg"].to_numpy())
+    frame = frame[np.isfinite(frame[response].astype(float))]
+    model = doe.QuadraticRSM(factors=levels).fit(frame[names], frame[response].to_numpy())
     anova = model.anova_
     record = {
         "piles": len(frame),
@@ -629,6 +693,8 @@ PROFILE_POINTS = 21  # values of each held surface factor in the profile over it
 
 def card_rule(result: dict) -> str:
     """The stated rule that picked the card's pair out of the equivalent ones."""
+    if result.get("joint_choice"):
+        return result["joint_choice"]["rule"]
     if result["route"] != "doe":
         return RULE_SEQUENTIAL
     held = ", ".join(f"{n} held at {v:g}" for n, v in result["optimise"]["fixed"].items())
@@ -834,6 +900,78 @@ def region_block(surrogate: Surrogate, point: dict, result: dict, log: list[dict
     return block
 
 
+# -- the angle and the heap's measures together -------------------------------------------
+
+RULE_JOINT = (
+    "the pair of the box that best reproduces the recorded angle and {heap} together "
+    "(least chi² on the fitted models)"
+)
+
+
+def heap_surrogates(
+    log: list[dict], levels, fixed: dict[str, float], held: dict[str, float], heap: dict
+) -> dict:
+    """Per recorded heap measure, the Box–Behnken quadratic refitted to every pile of
+    ``log`` inside the box with the factors outside it at ``fixed`` (as for the angle), as
+    a surrogate with the surface's other factors at ``held``."""
+    out = {}
+    for field_name in heap:
+        model, _ = all_piles_surface(log, levels, fixed, response=field_name)
+        out[field_name] = surface_surrogate(model, held)
+    return out
+
+
+def gp_heap_surrogates(log: list[dict], ranges, heap: dict) -> dict:
+    """Per recorded heap measure, a Gaussian process over (X5, X6) fitted to every pile of
+    ``log`` (the sequential runs and the confirmation), as a surrogate."""
+    lo = np.array([ranges[n][0] for n in CALIBRATED])
+    hi = np.array([ranges[n][1] for n in CALIBRATED])
+    out = {}
+    for field_name in heap:
+        rows = [r for r in log if math.isfinite(float(r.get(field_name, float("nan"))))]
+        X = (np.array([[r[n] for n in CALIBRATED] for r in rows]) - lo) / (hi - lo)
+        y = np.array([float(r[field_name]) for r in rows])
+        out[field_name] = gp_surrogate(_gp(X, y), y, ranges)
+    return out
+
+
+def joint_block(angle: Surrogate, heap_models: dict, heap: dict, measured_angle: dict) -> dict:
+    """The pairs consistent with the recorded angle and heap measures together
+    (:func:`region.joint_region`) over the angle surrogate's box, the held factors at their
+    values; ``measured_angle`` is the angle region's ``measured`` (its sd and n)."""
+    predicts = {"angle_deg": angle.predictor(angle.held)}
+    targets = {
+        "angle_deg": (
+            measured_angle["angle_deg"],
+            measured_angle["sd_deg"] ** 2 / measured_angle["n"],
+        )
+    }
+    for field_name, surrogate in heap_models.items():
+        predicts[field_name] = surrogate.predictor(surrogate.held)
+        rec = heap[field_name]
+        targets[field_name] = (rec["mean"], rec["sd"] ** 2 / rec["n"])
+    block = region.joint_region(predicts, targets, angle.box)
+    block["measured"] = {
+        "angle_deg": {
+            "column": ANGLE_COLUMN,
+            "unit": "deg",
+            **{k: measured_angle[k] for k in ("sd_deg", "n", "sd_source")},
+            "mean": measured_angle["angle_deg"],
+        },
+        **heap,
+    }
+    block["held"] = dict(angle.held)
+    block["model_residual_sd"] = {
+        "angle_deg": angle.residual_sd,
+        **{f: s.residual_sd for f, s in heap_models.items()},
+    }
+    return block
+
+
+def joint_rule(heap: dict) -> str:
+    return RULE_JOINT.format(heap=" and ".join(rec["column"] for rec in heap.values()))
+
+
 # -- the sequential (Gaussian-process) route ----------------------------------------------
 
 
@@ -990,6 +1128,7 @@ def calibrate_repose(
     last = STAGES.index(until)
     engine.executable()
     target, target_sd, target_n = measured_angle(dataset)
+    heap = measured_heap(dataset)
     ranges = factor_ranges(dataset)
     base, sources = base_values(dataset, results_dir)
     for line in uncalibrated_lines(sources, results_dir):
@@ -1006,7 +1145,7 @@ def calibrate_repose(
     result: dict = {
         "test": "angle of repose (cylinder lifting)",
         "route": route,
-        "target": {"angle_deg": target, "sd_deg": target_sd, "n": target_n},
+        "target": {"angle_deg": target, "sd_deg": target_sd, "n": target_n, "heap": heap},
         "factors": {n: {"name": FACTORS[n][0], "range": list(ranges[n])} for n in FACTORS},
         "held": held,
         "base_values": {n: {"value": base[n], "source": sources[n]} for n in FACTORS},
@@ -1068,6 +1207,20 @@ def calibrate_repose(
             if opt["solution_curve"] is None
             else opt["solution_curve"].to_dict(orient="records"),
         }
+        if heap:  # the angle and the heap together pick the pair to confirm
+            angle_model = surface_surrogate(model, {**held, **srf["fixed"]})
+            measured = region_block(angle_model, opt["values"], result, campaign.log)["measured"]
+            models = heap_surrogates(
+                campaign.log, levels, srf["fixed"], {**held, **srf["fixed"]}, heap
+            )
+            chosen = joint_block(angle_model, models, heap, measured)
+            point.update({n: chosen["best"][n] for n in CALIBRATED})
+            opt["values"].update({n: chosen["best"][n] for n in CALIBRATED})
+            result["joint_choice"] = {
+                "values": {n: chosen["best"][n] for n in CALIBRATED},
+                "rule": joint_rule(heap),
+                "from_piles": "the Box–Behnken piles and the ascent steps inside its box",
+            }
         if last == 3:
             surrogate = surface_surrogate(model, {**held, **srf["fixed"]})
             result["region"] = region_block(surrogate, opt["values"], result, campaign.log)
@@ -1075,6 +1228,17 @@ def calibrate_repose(
     else:
         seq = sequential_stage(campaign, ranges, base_held, target, batch_size=max(1, workers))
         point = seq["point"]
+        if heap:
+            angle_model = gp_surrogate(seq["gp"], seq["angles"], ranges)
+            measured = region_block(angle_model, point, result, campaign.log)["measured"]
+            models = gp_heap_surrogates(campaign.log, ranges, heap)
+            chosen = joint_block(angle_model, models, heap, measured)
+            point = {**point, **{n: chosen["best"][n] for n in CALIBRATED}}
+            result["joint_choice"] = {
+                "values": {n: chosen["best"][n] for n in CALIBRATED},
+                "rule": joint_rule(heap),
+                "from_piles": "the sequential runs",
+            }
         model = None
         result["sequential"] = {k: v for k, v in seq.items() if k not in SEQUENTIAL_OBJECTS}
     conf = confirm_stage(campaign, point, target, confirm, precision_deg, cap)
@@ -1106,13 +1270,38 @@ def calibrate_repose(
     else:
         surrogate = gp_surrogate(seq["gp"], seq["angles"], ranges)
     result["region"] = region_block(surrogate, point, result, campaign.log)
+    if heap:
+        if model is not None:
+            models = heap_surrogates(
+                campaign.log, levels, srf["fixed"], {**held, **srf["fixed"]}, heap
+            )
+        else:
+            models = gp_heap_surrogates(campaign.log, ranges, heap)
+        joint = joint_block(surrogate, models, heap, result["region"]["measured"])
+        result["joint"] = joint
+        for n in CALIBRATED:
+            result["calibrated"][n]["interval"] = joint["intervals"][n]["interval"]
+            result["calibrated"][n]["determined"] = joint["intervals"][n]["determined"]
+        result["calibrated"]["interval_rule"] = (
+            "each factor's 95 % profile interval given the recorded angle and "
+            + " and ".join(rec["column"] for rec in heap.values())
+            + " together (chi² within 3.84 of its least, the other factor free)"
+        )
+        result["region"]["words"] += joint["words"]
     model_runs = [r for r in campaign.log if r["stage"] in ("surface", "sequential")]
-    region_plot(result["region"], out_dir / "region.png", model_runs)
+    region_plot(result["region"], out_dir / "region.png", model_runs, joint=result.get("joint"))
     result["identified"] = _identified(result)
     result["equivalence"] = (
         "the angle of repose alone does not separate static from rolling friction: every pair "
-        "on the target level (equivalent_pairs) gives the same angle; a second bulk "
-        "observable (e.g. the hopper's discharge) is needed to pick one"
+        "on the target level (equivalent_pairs) gives the same angle"
+        + (
+            "; the recorded "
+            + " and ".join(rec["column"] for rec in heap.values())
+            + " are weighed with it (joint)"
+            if heap
+            else "; a second bulk observable is needed to pick one: record the collapse time "
+            "(collapse_time_s, from the pile camera's frames) beside the angle"
+        )
     )
     result["runs"] = _runs(campaign)
     result["provenance"] = run_provenance(campaign.outcomes, store)

@@ -18,6 +18,7 @@ from potatodem.experiments.repose_angle import sector_profiles
 from potatodem.workflows.common import run_provenance
 from potatodem.workflows.repose import (
     FACTORS,
+    HEAP_RESPONSES,
     ReposeCampaign,
     ReposeRig,
     base_values,
@@ -74,10 +75,14 @@ def run_repose(
                 "angle_deg": float(a),
                 "interval_deg": o.result["observables"]["angle"].get("interval_deg"),
                 "n_kept": o.result["observables"]["n_kept"],
+                **{f: row[f] for f, _ in HEAP_RESPONSES.values()},
                 "run": o.run_dir.name,
             }
-            for k, (a, o) in enumerate(zip(angles, campaign.outcomes, strict=True))
+            for k, (a, o, row) in enumerate(
+                zip(angles, campaign.outcomes, campaign.log, strict=True)
+            )
         ],
+        "heap": heap_summary(campaign.log),
         "angle_deg": float(angles.mean()),
         "sd_deg": float(angles.std(ddof=1)) if n > 1 else None,
         "interval_deg": [float(angles.mean()) - half, float(angles.mean()) + half]
@@ -90,6 +95,22 @@ def run_repose(
     }
     write_json_atomic(out_dir / "result.json", result)
     return result
+
+
+def heap_summary(log: list[dict]) -> dict:
+    """The heap's measures over the piles, each as its recording column would hold them:
+    mean, sd (None for one pile) and n."""
+    out = {}
+    for column, (field_name, unit) in HEAP_RESPONSES.items():
+        values = np.array([float(r[field_name]) for r in log], dtype=float)
+        values = values[np.isfinite(values)]
+        out[column] = {
+            "unit": unit,
+            "mean": float(values.mean()) if len(values) else None,
+            "sd": float(values.std(ddof=1)) if len(values) > 1 else None,
+            "n": int(len(values)),
+        }
+    return out
 
 
 def _surface(obs: dict):
@@ -204,6 +225,14 @@ def summary(result: dict) -> str:
     iv = result["interval_deg"]
     span = f", 95 % interval [{iv[0]:.2f}, {iv[1]:.2f}]°" if iv else ""
     lines.append(f"  mean {result['angle_deg']:.2f}°{span}; measured {result['measured_deg']:.2f}°")
+    heap = [
+        f"{column} {m['mean']:.3g}" + (f" ± {m['sd']:.2g}" if m["sd"] is not None else "")
+        + f" {m['unit']}"
+        for column, m in result.get("heap", {}).items()
+        if m["mean"] is not None
+    ]  # fmt: skip
+    if heap:
+        lines.append("  the heap (as a recording's columns would hold it): " + ", ".join(heap))
     if result.get("scale"):
         lines.append("  the rig's scale: " + result["scale"]["words"])
     return "\n".join(lines)
