@@ -112,7 +112,7 @@ def test_diagnose_reports_a_bad_recording_in_one_line(tmp_path):
 def test_synth_lists_its_cases():
     proc = potatodem("synth", "--list")
     assert proc.returncode == 0, proc.stderr
-    for case in ("drop-speed-restitution", "drop-frame-rate", "drop-null"):
+    for case in ("drop-speed-restitution", "drop-frame-rate", "drop-null", "bulk-high-rolling"):
         assert case in proc.stdout
 
 

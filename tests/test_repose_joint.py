@@ -192,3 +192,38 @@ def test_a_real_piles_collapse_time_falls_inside_its_lift(tmp_path):
     assert 0 < shape["height_mm"] < 1e3 * obs["column_top_m"]
     assert shape["r50_mm"] < shape["r90_mm"] <= shape["runout_mm"] <= 1e3 * obs["pile_reach_m"]
     assert np.isnan(pile_shape(obs)["collapse_s"])  # no folder, no record of the top
+
+
+@pytest.mark.liggghts
+def test_a_planted_bulk_case_writes_a_row_per_heap_and_keeps_the_truth_out(tmp_path):
+    """Two smoke heaps at a planted pair: the dataset holds a row per heap, read back as
+    the angle and heap measures with their sd and n; the planted pair is only in the
+    answer key, and the other factors are the ones the heaps ran at."""
+    from potatodem.campaign import RunStore
+    from potatodem.workflows import repose_synth
+
+    case = repose_synth.BulkCase("bulk-test", {"X5": 0.6, "X6": 0.05}, piles=2)
+    source = load_dataset("dutch15")
+    folder, answer = repose_synth.generate_bulk(
+        case,
+        source,
+        get_preset("smoke"),
+        RunStore(tmp_path / "runs"),
+        tmp_path / "case",
+        values={"X1": 0.77, "X4": 0.84},
+    )
+    synthetic = load_dataset(folder)
+    assert synthetic.recording("repose").grain == "replicate"
+    angle, sd, n = workflow.measured_angle(synthetic)
+    assert n == 2 and sd > 0
+    assert angle == pytest.approx(np.mean([p["angle_deg"] for p in answer["piles"]]), abs=1e-3)
+    heap = workflow.measured_heap(synthetic)
+    assert set(heap) == {"collapse_s", "height_mm", "runout_mm"}
+    assert all(rec["n"] == 2 and rec["sd"] > 0 for rec in heap.values())
+    # the truth is in the answer key only; the rest of the card is what the heaps ran at
+    assert answer["truth"] == {"X5": 0.6, "X6": 0.05}
+    base, _ = workflow.base_values(synthetic, None)
+    assert base["X5"] == source.get("contact.potato_potato_friction") != 0.6
+    assert base["X1"] == 0.77 and base["X4"] == 0.84
+    assert synthetic.get("tests.repose.held_tuber_steel_friction") == base["X2"]
+    assert (tmp_path / "case" / "answer.json").is_file()

@@ -144,17 +144,45 @@ def synth_command(case, list_cases, out, seed, source, preset, runs, workers, qu
     from potatodem.datasets import load_dataset
     from potatodem.diagnosis import drop_model, guide_diag, hopper_diag, incline_diag, synth
     from potatodem.presets import get_preset
+    from potatodem.workflows import repose_synth
 
     if list_cases:
         cases = [{"case": key, "description": synth.describe(c)} for key, c in synth.CASES.items()]
+        cases += [
+            {"case": key, "description": repose_synth.describe(c)}
+            for key, c in repose_synth.BULK_CASES.items()
+        ]
         text = "\n".join(row["description"] for row in cases)
         options.emit(cases, as_json, lambda _: text, sort_keys=False)
         return
     if case is None:
         raise click.UsageError("give a CASE (potatodem synth --list shows them)")
-    spec = synth.get_case(case)
     base = load_dataset(source)
     folder = out if out is not None else Path("potatodem-results") / "synth" / f"{case}-{seed}"
+    if case in repose_synth.BULK_CASES:
+        bulk = repose_synth.BULK_CASES[case]
+        dataset_dir, answer = repose_synth.generate_bulk(
+            bulk,
+            base,
+            get_preset(preset),
+            options.run_store(runs),
+            folder,
+            seed,
+            workers=workers,
+            report=options.reporter(quiet),
+        )
+        truth = ", ".join(f"{k} {v:g}" for k, v in bulk.truth.items())
+        options.emit(
+            {"dataset": str(dataset_dir), "answer": answer},
+            as_json,
+            lambda _: (
+                f"{case}: {bulk.piles} heaps at {truth} written to {dataset_dir} "
+                f"(answer key {Path(folder) / 'answer.json'})"
+            ),
+            default=str,
+        )
+        return
+    spec = synth.get_case(case)
     rig_class = {
         "drop": drop_model.DropRig,
         "guide": guide_diag.GuideRigDiag,

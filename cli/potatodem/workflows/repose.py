@@ -245,11 +245,11 @@ def measured_heap(dataset) -> dict[str, dict]:
     return out
 
 
-def base_values(dataset, results_dir: Path | None) -> tuple[dict[str, float], dict[str, str]]:
-    """Each factor's value outside the design: a calibrated result when one is in
-    ``results_dir``, else the dataset's contact table; and where each came from."""
+def factor_keys(dataset) -> dict[str, tuple[str, str | None]]:
+    """Per factor, its dataset key and the results stage that calibrates it (None: this
+    calibration does)."""
     surface = surface_of_test(dataset, "repose")
-    keys = {
+    return {
         "X1": (f"contact.potato_{surface}_restitution", "restitution-tuber-steel"),
         "X2": (f"contact.potato_{surface}_friction", "friction-sliding"),
         "X3": (f"contact.potato_{surface}_rolling_friction", "friction-rolling"),
@@ -257,8 +257,14 @@ def base_values(dataset, results_dir: Path | None) -> tuple[dict[str, float], di
         "X5": ("contact.potato_potato_friction", None),
         "X6": ("contact.potato_potato_rolling_friction", None),
     }
+
+
+def base_values(dataset, results_dir: Path | None) -> tuple[dict[str, float], dict[str, str]]:
+    """Each factor's value outside the design: a calibrated result when one is in
+    ``results_dir``, else the dataset's contact table; and where each came from."""
+    surface = surface_of_test(dataset, "repose")
     values, sources = {}, {}
-    for name, (key, stage) in keys.items():
+    for name, (key, stage) in factor_keys(dataset).items():
         values[name], sources[name] = float(dataset.get(key)), f"dataset {key}"
         path = Path(results_dir) / stage / RESULT if results_dir and stage else None
         if path and path.exists():
