@@ -53,7 +53,7 @@ def test_two_responses_of_different_gradients_fix_the_pair_with_the_fisher_width
     # the angle alone: the same machinery leaves the pair open along its curve
     alone = region.joint_region({"angle": angle}, {"angle": targets["angle"]}, box, n_grid=201)
     assert not alone["intervals"]["X5"]["determined"]
-    assert "do not determine X5" in " ".join(alone["words"])
+    assert "does not determine X5" in " ".join(alone["words"])
     # a response no pair of the box reaches is said, not hidden
     far = {**targets, "collapse": (targets["collapse"][0] + 5.0, sd["collapse"] ** 2)}
     off = region.joint_region({"angle": angle, "collapse": collapse}, far, box)

@@ -339,8 +339,8 @@ def pareto_plot(effects, path: Path) -> None:
 
 def _columns(joint: dict) -> list[str]:
     """The recording's names of the joint block's heap measures."""
-    measured = joint.get("measured", {})
-    return [measured.get(r, {}).get("column", r) for r in joint["responses"][1:]]
+    labels = joint.get("labels", {})
+    return [labels.get(r, r) for r in joint["responses"][1:]]
 
 
 def region_plot(

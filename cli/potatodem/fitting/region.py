@@ -289,6 +289,7 @@ def joint_region(
     targets: Mapping[str, tuple[float, float]],
     box: Mapping[str, tuple[float, float]],
     n_grid: int = GRID,
+    labels: Mapping[str, str] | None = None,
 ) -> dict:
     """The pairs of the box consistent with several recorded responses at once.
 
@@ -301,7 +302,8 @@ def joint_region(
     The joint 95 % region is chi²(x) − min chi² ≤ 5.99 (2 dof, likelihood ratio); each
     factor's 95 % interval is where its profile (chi² minimised over the other factor)
     lies within 3.84 of the minimum. An interval that spans at least 90 % of its box is
-    said to be not determined. ``consistent`` says whether the best pair reproduces every
+    said to be not determined. ``labels`` names the responses in the words (default: their
+    keys). ``consistent`` says whether the best pair reproduces every
     response within its 95 % band (chi² at the best pair ≤ the 95 % quantile with one dof
     per response beyond the two fitted). Returns a JSON-ready dict with ``words``.
     """
@@ -348,6 +350,7 @@ def joint_region(
     out = {
         "factors": names,
         "responses": list(predicts),
+        "labels": {n: (labels or {}).get(n, n) for n in predicts},
         "box": {n: list(map(float, box[n])) for n in names},
         "targets": {n: {"mean": float(t[0]), "variance": float(t[1])} for n, t in targets.items()},
         "rule": (
@@ -377,19 +380,23 @@ def joint_region(
 def joint_words(joint: dict) -> list[str]:
     """What the recorded responses together determine, in a few sentences."""
     names, words = joint["factors"], []
-    responses = " and ".join(joint["responses"])
+    labels = joint.get("labels", {})
+    named = [labels.get(n, n) for n in joint["responses"]]
+    responses = ", ".join(named[:-1]) + " and " + named[-1] if len(named) > 1 else named[0]
+    verb = "together determine" if len(named) > 1 else "determines"
+    fails = "together do not determine" if len(named) > 1 else "does not determine"
     for n in names:
         iv = joint["intervals"][n]
         low, high = iv["interval"]
         if iv["determined"]:
             words.append(
-                f"{responses} together determine {n} to [{low:.3g}, {high:.3g}] (95 %, "
+                f"{responses} {verb} {n} to [{low:.3g}, {high:.3g}] (95 %, "
                 f"{iv['fraction_of_range']:.0%} of its box)"
                 + (": the interval reaches the box's edge" if iv["at_box_edge"] else "")
             )
         else:
             words.append(
-                f"{responses} together do not determine {n}: its 95 % interval "
+                f"{responses} {fails} {n}: its 95 % interval "
                 f"[{low:.3g}, {high:.3g}] spans {iv['fraction_of_range']:.0%} of its box"
             )
     best = joint["best"]

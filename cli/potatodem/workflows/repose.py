@@ -956,7 +956,8 @@ def joint_block(angle: Surrogate, heap_models: dict, heap: dict, measured_angle:
         predicts[field_name] = surrogate.predictor(surrogate.held)
         rec = heap[field_name]
         targets[field_name] = (rec["mean"], rec["sd"] ** 2 / rec["n"])
-    block = region.joint_region(predicts, targets, angle.box)
+    labels = {"angle_deg": ANGLE_COLUMN, **{f: rec["column"] for f, rec in heap.items()}}
+    block = region.joint_region(predicts, targets, angle.box, labels=labels)
     block["measured"] = {
         "angle_deg": {
             "column": ANGLE_COLUMN,
@@ -975,7 +976,7 @@ def joint_block(angle: Surrogate, heap_models: dict, heap: dict, measured_angle:
 
 
 def joint_rule(heap: dict) -> str:
-    return RULE_JOINT.format(heap=" and ".join(rec["column"] for rec in heap.values()))
+    return RULE_JOINT.format(heap=", ".join(rec["column"] for rec in heap.values()))
 
 
 # -- the sequential (Gaussian-process) route ----------------------------------------------
@@ -1290,7 +1291,7 @@ def calibrate_repose(
             result["calibrated"][n]["determined"] = joint["intervals"][n]["determined"]
         result["calibrated"]["interval_rule"] = (
             "each factor's 95 % profile interval given the recorded angle and "
-            + " and ".join(rec["column"] for rec in heap.values())
+            + ", ".join(rec["column"] for rec in heap.values())
             + " together (chi² within 3.84 of its least, the other factor free)"
         )
         result["region"]["words"] += joint["words"]
@@ -1302,7 +1303,7 @@ def calibrate_repose(
         "on the target level (equivalent_pairs) gives the same angle"
         + (
             "; the recorded "
-            + " and ".join(rec["column"] for rec in heap.values())
+            + ", ".join(rec["column"] for rec in heap.values())
             + " are weighed with it (joint)"
             if heap
             else "; a second bulk observable is needed to pick one: record the collapse time "
