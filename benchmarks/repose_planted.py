@@ -89,6 +89,16 @@ def surfaces(log: list[dict], ranges) -> dict:
     return out
 
 
+def exact(predict):
+    """The same surface with its standard error left out: what an unlimited design gives."""
+
+    def without_se(pairs):
+        mean, se = predict(pairs)
+        return mean, np.zeros_like(se)
+
+    return without_se
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", default="dutch15")
@@ -100,6 +110,11 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--runs", type=Path, required=True, help="run store (piles are kept)")
     parser.add_argument("--out", type=Path, default=Path("/tmp/repose-planted"))
+    parser.add_argument(
+        "--exact-design",
+        action="store_true",
+        help="also print each set with the surfaces' standard errors left out",
+    )
     args = parser.parse_args()
     dataset = load_dataset(args.dataset)
     preset = get_preset(args.preset)
@@ -144,10 +159,12 @@ def main() -> None:
             f"{heap['collapse_s']['mean']:.3f} ± {heap['collapse_s']['sd']:.3f} s"
         )
         print(head)
-        for names in SETS:
-            joint = region.joint_region(
-                {k: predicts[k] for k in names}, {k: measured[k] for k in names}, box
-            )
+        runs = [(names, False) for names in SETS]
+        if args.exact_design:
+            runs += [(names, True) for names in SETS[1:]]
+        for names, no_se in runs:
+            models = {k: exact(predicts[k]) if no_se else predicts[k] for k in names}
+            joint = region.joint_region(models, {k: measured[k] for k in names}, box)
             parts, covered, recovered = [], True, True
             for f in CALIBRATED:
                 iv = joint["intervals"][f]
@@ -164,11 +181,14 @@ def main() -> None:
                 tally["claimed_alone"] += int(claimed)
                 extra = f"; band holds the truth: {abs(z) <= region.Z95} (z {z:+.2f})"
                 extra += "; a factor claimed" if claimed else "; no factor claimed"
-            else:
+            elif not no_se:
                 tally[names]["covered"] += int(covered)
                 tally[names]["recovered"] += int(recovered)
                 extra = f"; chi² at best {joint['best']['chi2']:.2f}"
-            print(f"  {' + '.join(names):44s} " + "; ".join(parts) + extra)
+            else:
+                extra = " (the design's se left out)"
+            label = " + ".join(names).replace("angle_deg", "angle")
+            print(f"  {label:38s} " + "; ".join(parts) + extra)
     cases = tally["cases"]
     print(
         f"angle alone: band holds the truth {tally['band_holds']}/{cases}; "
