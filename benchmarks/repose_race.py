@@ -96,7 +96,8 @@ def run_acces(args, values, ranges, target) -> list[dict]:
     def finished(es):  # ACCES's own stop, or the run budget; keeps the latest mean
         final["mean"] = [float(v) for v in es.result.xfavorite * access.setup.scaling]
         final["stds"] = [float(v) for v in es.result.stds * access.setup.scaling]
-        return done(es) or len(access.progress.history) >= args.max_runs
+        # es.countiter: the epochs told so far, run or (on a resumed run) read back
+        return done(es) or es.countiter * args.population >= args.max_runs
 
     access.finished = finished
     cwd = os.getcwd()
@@ -209,11 +210,12 @@ def main() -> None:
     target = measured_angle(dataset)[0]
     epochs = run_acces(args, values, ranges, target)
     for row in epochs[:-1]:
+        told = row["epoch"] * args.population
         print(
-            f"epoch {row['epoch']}: {row['runs']} runs; mean X5 {row['mean'][0]:.4f}, X6 "
-            f"{row['mean'][1]:.4f}; stds {row['sigma'][0]:.3g}, {row['sigma'][1]:.3g}; best "
-            f"pile X5 {row['best'][0]:.4f}, X6 {row['best'][1]:.4f} "
-            f"({row['best_miss_deg']:.2f}° off {target:g}°)"
+            f"epoch {row['epoch']}: the mean after {told} runs told X5 {row['mean'][0]:.4f}, "
+            f"X6 {row['mean'][1]:.4f} (stds {row['sigma'][0]:.3g}, {row['sigma'][1]:.3g}); "
+            f"the best of its first {row['runs']} piles X5 {row['best'][0]:.4f}, X6 "
+            f"{row['best'][1]:.4f} ({row['best_miss_deg']:.2f}° off {target:g}°)"
         )
     last = epochs[-1]
     point = {"X5": last["mean"][0], "X6": last["mean"][1]}
@@ -251,7 +253,7 @@ def main() -> None:
             f"{needed(c['sd_deg'], args.precision)} (sd {c['sd_deg']:.2f}°) | "
             + (
                 ", ".join(f"{n} [{v[0]:.3g}, {v[1]:.3g}]" for n, v in iv.items() if v)
-                if iv
+                if iv and any(iv.values())
                 else "none given"
             )
             + " |"
