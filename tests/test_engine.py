@@ -472,6 +472,13 @@ def test_a_run_whose_liggghts_never_read_the_deck_is_started_again(tmp_path, mon
     assert count.read_text().split() == ["started"] * 3
     assert engine._SESSIONS.current.runs == 1 and engine._SESSIONS.current.alive  # a session's
     engine.close_sessions()
+    # the same, its process already gone when the deck is written: the pipe breaks first
+    (tmp_path / "died").unlink()
+    engine._session(4).proc.wait()
+    done = engine.run(tiny_deck(10), tmp_path / "dead-pipe", reuse=4)
+    assert done.returncode == 0 and (tmp_path / "dead-pipe" / "out.txt").exists()
+    assert count.read_text().split() == ["started"] * 4
+    engine.close_sessions()
 
 
 @pytest.mark.liggghts

@@ -356,12 +356,11 @@ class Session:
         start = time.perf_counter()
         timer = threading.Timer(timeout_s, kill_on_timeout)
         timer.start()
-        ended = False
+        ended = started = False  # a process already dead breaks the pipe before either
         try:
             self.proc.stdin.write("\n".join(lines) + "\n")
             self.proc.stdin.flush()
             with open(run_dir / "screen.txt", "w") as screen:
-                started = False
                 for line in self.proc.stdout:
                     if line.startswith(SESSION_MARK):
                         if line.split()[1] == "end":
