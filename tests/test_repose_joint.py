@@ -227,3 +227,13 @@ def test_a_planted_bulk_case_writes_a_row_per_heap_and_keeps_the_truth_out(tmp_p
     assert base["X1"] == 0.77 and base["X4"] == 0.84
     assert synthetic.get("tests.repose.held_tuber_steel_friction") == base["X2"]
     assert (tmp_path / "case" / "answer.json").is_file()
+
+
+def test_a_planted_bulk_case_from_a_dataset_without_a_repose_test_is_one_line(tmp_path):
+    result = CliRunner().invoke(
+        main,
+        ["synth", "bulk-high-rolling", "--dataset", "v7-minituber", "--out", str(tmp_path)],
+    )
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "has no repose test to plant heaps in" in result.output
+    assert not (tmp_path / "dataset").exists()

@@ -27,6 +27,7 @@ from potatodem.workflows.repose import (
     ReposeRig,
     base_values,
     factor_keys,
+    factor_ranges,
 )
 
 BULK_SEED = 6000  # the planted piles' seeds: BULK_SEED + seed * piles + k
@@ -83,6 +84,12 @@ def generate_bulk(
 
     ``values``: the other factors' values (default: the source's contact table).
     """
+    if "repose" not in dataset.recordings:
+        raise PotatodemError(
+            f"synth {case.id}: dataset '{dataset.name}' has no repose test to plant heaps in "
+            "(a [tests.repose] table with its recording, cylinder and factor_ranges)"
+        )
+    factor_ranges(dataset)  # the copy must be calibratable: refused here, before any pile
     base, _ = base_values(dataset, None)
     base.update(values or {})
     point = {**base, **case.truth}
