@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +49,9 @@ from potatodem.workflows.repose import (
 )
 from potatodem.workflows.repose_synth import BULK_CASES, generate_bulk
 
-DESIGN_SEED0 = 5000  # the grid's piles (benchmarks/repose_second_observable.py)
+sys.path.insert(0, str(Path(__file__).parent))
+from repose_second_observable import SEED0, grid_points  # noqa: E402  (the same grid's piles)
+
 RECOVERED = 0.20  # of a factor's range: the bar for a recovered factor
 SETS = (
     ("angle_deg",),
@@ -60,13 +63,7 @@ SETS = (
 def design_log(store, dataset, preset, values, ranges, levels, seeds, workers) -> list[dict]:
     rig = ReposeRig.from_dataset(dataset, preset, values)
     campaign = ReposeCampaign(store, rig, workers)
-    points = [
-        {**values, "X5": float(a), "X6": float(b)}
-        for a, b in itertools.product(
-            np.linspace(*ranges["X5"], levels), np.linspace(*ranges["X6"], levels)
-        )
-    ]
-    jobs = [(p, DESIGN_SEED0 + s) for p in points for s in range(seeds)]
+    jobs = [(p, SEED0 + s) for p in grid_points(values, ranges, levels) for s in range(seeds)]
     campaign.angles([p for p, _ in jobs], [s for _, s in jobs], "design")
     return campaign.log
 

@@ -42,15 +42,20 @@ from potatodem.workflows.repose import ReposeRig, base_values, factor_ranges
 SEED0 = 5000  # seeds of this benchmark's piles (clear of the calibration's)
 
 
-def grid_piles(store, dataset, preset_name, values, ranges, levels, seeds, workers):
-    preset = get_preset(preset_name)
-    rig = ReposeRig.from_dataset(dataset, preset, values)
-    points = [
+def grid_points(values, ranges, levels: int) -> list[dict]:
+    """The grid's points over the X5 and X6 ranges, the other factors at ``values``."""
+    return [
         {**values, "X5": float(a), "X6": float(b)}
         for a, b in itertools.product(
             np.linspace(*ranges["X5"], levels), np.linspace(*ranges["X6"], levels)
         )
     ]
+
+
+def grid_piles(store, dataset, preset_name, values, ranges, levels, seeds, workers):
+    preset = get_preset(preset_name)
+    rig = ReposeRig.from_dataset(dataset, preset, values)
+    points = grid_points(values, ranges, levels)
     jobs = [(p, SEED0 + s) for p in points for s in range(seeds)]
     specs = [
         rig.spec(p, seed, f"second observable X5 {p['X5']:g} X6 {p['X6']:g}") for p, seed in jobs

@@ -806,6 +806,35 @@ def gp_surrogate(gp, y: np.ndarray, ranges) -> Surrogate:
     )
 
 
+def measured_angle_sd(target: dict, scatter: dict, residual_sd: float) -> tuple[dict, list]:
+    """The measured angle with the sd it is weighed by, and the assumptions that sd rests
+    on: the recording's; without one, the simulated pile-to-pile sd of the replicate piles
+    (``scatter``, :func:`pile_scatter`); without replicates, the model's residual sd."""
+    assumptions = []
+    if target["sd_deg"] is not None:
+        sd, sd_source = float(target["sd_deg"]), "the recording"
+    elif math.isfinite(scatter["sd_deg"]):
+        sd, sd_source = scatter["sd_deg"], "assumed: the simulated pile-to-pile sd"
+        assumptions.append(
+            "the recording gives no sd of the measured angle: the laboratory's pile-to-pile sd "
+            f"is taken equal to the simulated one ({sd:.2f}°, pooled over {scatter['df']} df "
+            "of replicate piles)"
+        )
+    else:
+        sd, sd_source = residual_sd, "assumed: the model's residual sd"
+        assumptions.append(
+            "the recording gives no sd of the measured angle and no pile was replicated: the "
+            f"laboratory's pile-to-pile sd is taken equal to the model's residual sd ({sd:.2f}°)"
+        )
+    measured = {
+        "angle_deg": target["angle_deg"],
+        "sd_deg": sd,
+        "sd_source": sd_source,
+        "n": int(target["n"]),
+    }
+    return measured, assumptions
+
+
 def region_block(surrogate: Surrogate, point: dict, result: dict, log: list[dict]) -> dict:
     """The likelihood region of (X5, X6) over the surrogate's box, its equivalence curve
     and band, the combination the measured angle determines at ``point`` (the card's pair),
@@ -818,22 +847,8 @@ def region_block(surrogate: Surrogate, point: dict, result: dict, log: list[dict
     box, others = surrogate.box, surrogate.held
     target = result["target"]
     scatter = pile_scatter(log)
-    assumptions = []
-    if target["sd_deg"] is not None:
-        sd, sd_source = float(target["sd_deg"]), "the recording"
-    elif math.isfinite(scatter["sd_deg"]):
-        sd, sd_source = scatter["sd_deg"], "assumed: the simulated pile-to-pile sd"
-        assumptions.append(
-            "the recording gives no sd of the measured angle: the laboratory's pile-to-pile sd "
-            f"is taken equal to the simulated one ({sd:.2f}°, pooled over {scatter['df']} df "
-            "of replicate piles)"
-        )
-    else:
-        sd, sd_source = surrogate.residual_sd, "assumed: the model's residual sd"
-        assumptions.append(
-            "the recording gives no sd of the measured angle and no pile was replicated: the "
-            f"laboratory's pile-to-pile sd is taken equal to the model's residual sd ({sd:.2f}°)"
-        )
+    measured, assumptions = measured_angle_sd(target, scatter, surrogate.residual_sd)
+    sd = measured["sd_deg"]
     n_measured = int(target["n"])
     predictor = surrogate.predictor
 
@@ -841,12 +856,7 @@ def region_block(surrogate: Surrogate, point: dict, result: dict, log: list[dict
     variance = sd**2 / n_measured
     block = region.likelihood_region(predictor(others), box, target["angle_deg"], variance, point)
     block["held"] = others
-    block["measured"] = {
-        "angle_deg": target["angle_deg"],
-        "sd_deg": sd,
-        "sd_source": sd_source,
-        "n": n_measured,
-    }
+    block["measured"] = measured
     block["pile_scatter"] = scatter
     block["model_residual_sd_deg"] = surrogate.residual_sd
     levels = surrogate.held_box
@@ -1216,7 +1226,9 @@ def calibrate_repose(
         }
         if heap:  # the angle and the heap together pick the pair to confirm
             angle_model = surface_surrogate(model, {**held, **srf["fixed"]})
-            measured = region_block(angle_model, opt["values"], result, campaign.log)["measured"]
+            measured, _ = measured_angle_sd(
+                result["target"], pile_scatter(campaign.log), angle_model.residual_sd
+            )
             models = heap_surrogates(
                 campaign.log, levels, srf["fixed"], {**held, **srf["fixed"]}, heap
             )
@@ -1237,7 +1249,9 @@ def calibrate_repose(
         point = seq["point"]
         if heap:
             angle_model = gp_surrogate(seq["gp"], seq["angles"], ranges)
-            measured = region_block(angle_model, point, result, campaign.log)["measured"]
+            measured, _ = measured_angle_sd(
+                result["target"], pile_scatter(campaign.log), angle_model.residual_sd
+            )
             models = gp_heap_surrogates(campaign.log, ranges, heap)
             chosen = joint_block(angle_model, models, heap, measured)
             point = {**point, **{n: chosen["best"][n] for n in CALIBRATED}}
